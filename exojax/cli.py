@@ -1,0 +1,59 @@
+"""The `exojax` command line: one subcommand per module, imported only when used.
+
+Each subcommand module exposes `HELP` (one line), `add_arguments(parser)` and
+`run(args) -> int`. Modules keep jax imports inside `run`, so `exojax --help` is fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from exojax.devices import configure_host_devices
+
+# name -> module implementing it. Later issues add train / evaluate / export / sweep.
+COMMANDS: dict[str, str] = {
+    "data": "exojax.gait.cli",
+    "model": "exojax.sim.cli",
+    "bench": "exojax.bench.cli",
+}
+
+
+def _available() -> dict[str, object]:
+    mods = {}
+    for name, modname in COMMANDS.items():
+        try:
+            mods[name] = importlib.import_module(modname)
+        except ModuleNotFoundError as err:  # a subcommand not built yet must not break the rest
+            if err.name and modname.startswith(err.name):
+                continue
+            raise
+    return mods
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The top-level parser with every available subcommand."""
+    parser = argparse.ArgumentParser(prog="exojax", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for name, mod in _available().items():
+        p = sub.add_parser(name, help=mod.HELP, description=mod.HELP)
+        mod.add_arguments(p)
+        p.set_defaults(_run=mod.run)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the `exojax` console script."""
+    configure_host_devices()
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args._run(args) or 0)
+    except (ValueError, FileNotFoundError, FileExistsError) as err:
+        # Input errors are the user's to fix: say what and where, no traceback.
+        print(f"exojax {args.command}: error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,23 @@
+"""Host-device setup: one XLA CPU device uses about one core, so we split the CPU into several.
+
+Must run before jax is imported; the CLI and the test suite call it first thing.
+"""
+
+from __future__ import annotations
+
+import os
+
+_FLAG = "--xla_force_host_platform_device_count"
+
+
+def configure_host_devices(count: int | None = None) -> None:
+    """Ask XLA for `count` CPU devices (default: the number of cores, env EXOJAX_HOST_DEVICES).
+
+    A flag the user already set in XLA_FLAGS wins. Has no effect once jax is initialised.
+    """
+    flags = os.environ.get("XLA_FLAGS", "")
+    if _FLAG in flags:
+        return
+    if count is None:
+        count = int(os.environ.get("EXOJAX_HOST_DEVICES", os.cpu_count() or 1))
+    os.environ["XLA_FLAGS"] = f"{flags} {_FLAG}={max(1, count)}".strip()
