@@ -159,7 +159,7 @@ class ModelConfig:
     # Limit constraint: timeconst 0.01 s (= 2 physics steps, MuJoCo's stable minimum at
     # 5 ms), critically damped, stiff impedance: a few degrees of overrun under 220 Nm.
     limit_solref: tuple[float, float] = (0.01, 1.0)
-    limit_solimp: tuple[float, float, float] = (0.95, 0.99, 0.001)
+    limit_solimp: tuple[float, float, float] = (0.99, 0.999, 0.001)
     # Foot contact: Hunt-Crossley-like. The impedance rises from 0.9 at touch to 0.99 at
     # 5 mm penetration (stiffness grows with depth, like k d^1.5), critically damped with
     # a 20 ms time constant so a heel strike does not bounce.

@@ -20,13 +20,15 @@ vary by +-30 % over the range. Signs: c_j > 0 when the muscle lengthens as q_j g
 dorsiflexion); the passive tendon force F <= 0 then gives torque c_j F, which always
 opposes further stretch.
 
-Passive onsets `slack_deg` (posture at which L = 1) follow clinical passive joint
-moment data (Silder et al. 2007 J Biomech 40:2628; Riener & Edrich 1999 J Biomech
-32:539): hamstrings taut past ~30 deg hip flexion with the knee straight (straight-leg
-raise), glut_max past 45 deg flexion, iliopsoas at hip extension beyond 0, rect_fem at
-knee flexion past 45 deg (hip neutral), vasti past 60 deg, bifemsh at knee extension
-beyond 10 deg flexion, gastroc / soleus at dorsiflexion past 5 / 10 deg, tib_ant at
-plantarflexion beyond -15 deg.
+Passive onsets `slack_deg` (posture at which L = 1) were set so the model's passive
+joint moments land near clinical passive-moment data (Silder et al. 2007 J Biomech
+40:2628; Riener & Edrich 1999 J Biomech 32:539): hamstrings taut past 40 deg hip flexion
+with the knee straight (straight-leg raise: ~75 Nm at 90 deg), glut_max past 45 deg
+flexion, iliopsoas at hip extension beyond 0 (~10 Nm at -30 deg), rect_fem past 55 deg
+and vasti past 70 deg knee flexion (~45 Nm at 105 deg), bifemsh at knee extension beyond
+10 deg flexion, gastroc / soleus past 10 / 15 deg dorsiflexion (~25 Nm at 25 deg, knee
+straight), tib_ant at plantarflexion beyond -15 deg. A rigid tendon and constant arms
+make the curves stiffer toward the range ends than the real (compliant-tendon) muscles.
 
 Passive curve: MuJoCo's passive force is quadratic in L from 1 to b = (1 + lmax) / 2 and
 linear beyond, scaled by fpmax. `passive_params()` fits (fpmax, lmax) to Thelen 2003's
@@ -69,14 +71,14 @@ class Muscle:
 
 
 MUSCLES: tuple[Muscle, ...] = (
-    Muscle("hamstrings", 2700.0, 0.109, 0.326, (0.065, -0.030, 0.0), (30.0, 0.0, 0.0)),
+    Muscle("hamstrings", 2700.0, 0.109, 0.326, (0.065, -0.030, 0.0), (40.0, 0.0, 0.0)),
     Muscle("bifemsh", 804.0, 0.173, 0.089, (0.0, -0.028, 0.0), (0.0, 10.0, 0.0)),
     Muscle("glut_max", 1944.0, 0.147, 0.127, (0.060, 0.0, 0.0), (45.0, 0.0, 0.0)),
     Muscle("iliopsoas", 2342.0, 0.100, 0.160, (-0.045, 0.0, 0.0), (0.0, 0.0, 0.0)),
-    Muscle("rect_fem", 1169.0, 0.114, 0.310, (-0.040, 0.045, 0.0), (0.0, 45.0, 0.0)),
-    Muscle("vasti", 5000.0, 0.087, 0.136, (0.0, 0.045, 0.0), (0.0, 60.0, 0.0)),
-    Muscle("gastroc", 2500.0, 0.060, 0.390, (0.0, -0.020, 0.050), (0.0, 0.0, 5.0)),
-    Muscle("soleus", 5137.0, 0.050, 0.250, (0.0, 0.0, 0.050), (0.0, 0.0, 10.0)),
+    Muscle("rect_fem", 1169.0, 0.114, 0.310, (-0.040, 0.045, 0.0), (0.0, 55.0, 0.0)),
+    Muscle("vasti", 5000.0, 0.087, 0.136, (0.0, 0.045, 0.0), (0.0, 70.0, 0.0)),
+    Muscle("gastroc", 2500.0, 0.060, 0.390, (0.0, -0.020, 0.050), (0.0, 0.0, 10.0)),
+    Muscle("soleus", 5137.0, 0.050, 0.250, (0.0, 0.0, 0.050), (0.0, 0.0, 15.0)),
     Muscle("tib_ant", 3000.0, 0.098, 0.223, (0.0, 0.0, -0.037), (0.0, 0.0, -15.0)),
 )
 
