@@ -1,0 +1,37 @@
+"""Pure-JAX DDPG (and TD3 options) for any brax `Env`, fused into one compiled program.
+
+Public API:
+- `Config`: all hyperparameters (paper defaults; see exojax/agents/ddpg/config.py).
+- `init(env, config, seed, *, devices=None) -> TrainState` (leading axis = local devices).
+- `make_train_chunk(env, config, iterations, *, devices=None) -> TrainChunk`, a compiled
+  `chunk(state) -> (state, metrics)` (input state donated).
+- `train(env, config, *, seed, num_env_steps, progress_fn=None, checkpoint_dir=None, ...)
+  -> TrainResult` (params, metrics rows, final state, network spec).
+- `make_policy(result) -> policy(obs)` deterministic, obs single or batched.
+- `save` / `restore` / `latest_step` (orbax checkpoints of the whole TrainState).
+- `export_policy(params, config, folder, *, manifest_extra=None, ...)` -> actor.npz + manifest.json
+  (load with numpy only: `exojax.policy.load`).
+- `sweep(env, config, *, seeds, num_env_steps, hparams=None)`: many members as one vmapped program.
+
+Envs: a single (unbatched) brax Env; the trainer vmaps it and puts
+`exojax.sim.wrappers.AutoResetWrapper` on top if it is missing. Time-limit truncation
+(`info["truncation"]`) bootstraps, termination does not.
+
+Devices: the chunk is a `jax.pmap` over all local devices (and, under `jax.distributed`,
+its collectives span every process: call `jax.distributed.initialize()` first and run
+the same program on each host). num_envs, batch_size and buffer_size split evenly
+over the global device count; gradients are pmean-ed so params stay identical.
+"""
+
+from exojax.agents.ddpg.checkpoint import latest_step, restore, save
+from exojax.agents.ddpg.config import SWEEPABLE, Config
+from exojax.agents.ddpg.export import export_policy
+from exojax.agents.ddpg.state import Params, TrainState, init, unreplicate
+from exojax.agents.ddpg.sweep import SweepResult, init_sweep, make_sweep_chunk, sweep
+from exojax.agents.ddpg.train import TrainChunk, TrainResult, host_metrics, make_policy, make_train_chunk, train
+
+__all__ = [
+    "Config", "SWEEPABLE", "Params", "TrainState", "TrainChunk", "TrainResult", "SweepResult", "init",
+    "make_train_chunk", "train", "make_policy", "host_metrics", "unreplicate", "save", "restore", "latest_step",
+    "export_policy", "sweep", "init_sweep", "make_sweep_chunk",
+]

@@ -1,0 +1,136 @@
+"""Orbax checkpoints of the whole `TrainState` (networks, targets, optimiser states,
+normaliser, keys, counters, env state, replay buffer unless opted out) plus JSON metadata.
+
+Leaves are saved as host numpy arrays keyed by their flattening order and restored into a
+template state of the same structure (`init` with the same env, config and devices), so
+any pytree the env uses (MJX data, brax State) round-trips. Orbax writes to a temporary
+folder and renames it when complete (atomic); the last `keep` steps are kept. Single
+process; under jax.distributed each process writes its own `process_<i>` subfolder.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import jax
+import numpy as np
+import orbax.checkpoint as ocp
+
+from exojax.agents.ddpg.state import TrainState
+from exojax.config import to_dict
+
+
+def _dir(directory: str | Path) -> Path:
+    d = Path(directory).absolute()
+    if jax.process_count() > 1:
+        d = d / f"process_{jax.process_index()}"
+    return d
+
+
+def _manager(directory: Path, keep: int | None = None, create: bool = False) -> ocp.CheckpointManager:
+    options = ocp.CheckpointManagerOptions(max_to_keep=keep, create=create, enable_async_checkpointing=False)
+    return ocp.CheckpointManager(directory, options=options)
+
+
+def _leaves(tree: Any) -> dict[str, np.ndarray]:
+    return {f"{i:05d}": np.asarray(x) for i, x in enumerate(jax.tree.leaves(jax.device_get(tree)))}
+
+
+def latest_step(directory: str | Path) -> int | None:
+    """Newest saved step (the state's iteration count) in `directory`, or None."""
+    d = _dir(directory)
+    if not d.is_dir():
+        return None
+    return _manager(d).latest_step()
+
+
+def save(directory: str | Path, state: TrainState, *, config: Any = None, metrics: list[dict[str, Any]] | None = None,
+         keep: int = 3, save_buffer: bool = True) -> Path:
+    """Save `state` under its iteration count; returns the step folder."""
+    d = _dir(directory)
+    step = int(np.asarray(jax.device_get(state.iteration)).reshape(-1)[0])
+    main = _leaves(state.replace(buffer=None))
+    items: dict[str, Any] = {"state": ocp.args.StandardSave(main)}
+    if save_buffer:
+        items["buffer"] = ocp.args.StandardSave(_leaves(state.buffer))
+    meta = {"format": "exojax-ddpg-checkpoint", "version": 1, "step": step, "has_buffer": save_buffer,
+            "config": to_dict(config) if config is not None else None,
+            "metrics": [{k: _jsonable(v) for k, v in row.items()} for row in (metrics or [])]}
+    items["meta"] = ocp.args.JsonSave(meta)
+    mgr = _manager(d, keep=keep, create=True)
+    mgr.save(step, args=ocp.args.Composite(**items), force=True)
+    mgr.wait_until_finished()
+    mgr.close()
+    return d / str(step)
+
+
+def _jsonable(v: Any) -> Any:
+    if isinstance(v, np.ndarray):
+        return v.tolist()
+    if isinstance(v, (np.floating, np.integer)):
+        return v.item()
+    return v
+
+
+def restore(directory: str | Path, template: TrainState, *, step: int | None = None) -> tuple[TrainState, dict]:
+    """Load a checkpoint into the structure (and devices) of `template`; returns (state, meta).
+
+    Without a saved buffer, the template's buffer (normally empty) is kept.
+    Raises FileNotFoundError / ValueError naming the path when missing or unreadable.
+    """
+    d = _dir(directory)
+    if not d.is_dir():
+        raise FileNotFoundError(f"checkpoint folder {d} does not exist")
+    mgr = _manager(d)
+    step = mgr.latest_step() if step is None else step
+    if step is None or step not in mgr.all_steps():
+        raise FileNotFoundError(f"no checkpoint {'step ' + str(step) + ' ' if step is not None else ''}in {d}")
+    where = d / str(step)
+    try:
+        meta = mgr.restore(step, args=ocp.args.Composite(meta=ocp.args.JsonRestore()))["meta"]
+        items = {"state": ocp.args.StandardRestore()}
+        if meta.get("has_buffer"):
+            items["buffer"] = ocp.args.StandardRestore()
+        loaded = mgr.restore(step, args=ocp.args.Composite(**items))
+    except Exception as err:  # orbax raises many types for damaged files
+        raise ValueError(f"checkpoint {where} is unreadable or corrupt: {type(err).__name__}: {err}") from None
+    finally:
+        mgr.close()
+    state = _fill(template.replace(buffer=None), loaded["state"], where, "state")
+    buf = _fill(template.buffer, loaded["buffer"], where, "buffer") if meta.get("has_buffer") else template.buffer
+    return state.replace(buffer=buf), meta
+
+
+def _fill(template: Any, saved: dict[str, Any], where: Path, part: str) -> Any:
+    leaves, treedef = jax.tree.flatten(template)
+    if len(saved) != len(leaves):
+        raise ValueError(f"checkpoint {where}: {part} has {len(saved)} arrays, this train state needs "
+                         f"{len(leaves)} (different env, config or code version?)")
+    out = []
+    for i, t in enumerate(leaves):
+        v = np.asarray(saved[f"{i:05d}"])
+        if v.shape != t.shape or v.dtype != t.dtype:
+            raise ValueError(f"checkpoint {where}: {part} array {i} is {v.dtype}{list(v.shape)}, expected "
+                             f"{t.dtype}{list(t.shape)} (different config or device count?)")
+        out.append(jax.device_put(v, t.sharding))
+    return jax.tree.unflatten(treedef, out)
+
+
+def load_meta(directory: str | Path, step: int | None = None) -> dict:
+    """The JSON metadata (config, metrics history) of a checkpoint."""
+    d = _dir(directory)
+    mgr = _manager(d)
+    step = mgr.latest_step() if step is None else step
+    if step is None:
+        raise FileNotFoundError(f"no checkpoint in {d}")
+    try:
+        return mgr.restore(step, args=ocp.args.Composite(meta=ocp.args.JsonRestore()))["meta"]
+    finally:
+        mgr.close()
+
+
+def dumps(meta: dict) -> str:
+    """Pretty JSON of checkpoint metadata."""
+    return json.dumps(meta, indent=2)

@@ -1,0 +1,81 @@
+"""Actor and critic MLPs (flax linen) and the network description saved beside params.
+
+Actor: obs -> hidden ReLU layers -> Dense(action_size) -> tanh, so actions lie in [-1, 1].
+Critic: concat(obs, action) -> hidden ReLU layers -> Dense(1) (linear Q). Twin critics
+(TD3) are the same module with parameters stacked on a leading axis of length 2, applied
+with `jax.vmap`, so one code path serves 1 or 2 critics. Final layers start at
+U(-3e-3, 3e-3) (Lillicrap et al. 2016) so initial actions and Q values are near zero.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+
+
+def _small_uniform(scale: float = 3e-3):
+    def init(key: jax.Array, shape: Sequence[int], dtype: Any = jnp.float32) -> jax.Array:
+        return jax.random.uniform(key, shape, dtype, -scale, scale)
+
+    return init
+
+
+class Actor(nn.Module):
+    """Deterministic policy mu(obs) in [-1, 1]^action_size."""
+
+    hidden: Sequence[int]
+    action_size: int
+
+    @nn.compact
+    def __call__(self, obs: jax.Array) -> jax.Array:
+        x = obs
+        for i, width in enumerate(self.hidden):
+            x = nn.relu(nn.Dense(width, name=f"hidden_{i}")(x))
+        return jnp.tanh(nn.Dense(self.action_size, kernel_init=_small_uniform(), name="out")(x))
+
+
+class Critic(nn.Module):
+    """Q(obs, action), a scalar per row."""
+
+    hidden: Sequence[int]
+
+    @nn.compact
+    def __call__(self, obs: jax.Array, action: jax.Array) -> jax.Array:
+        x = jnp.concatenate([obs, action], axis=-1)
+        for i, width in enumerate(self.hidden):
+            x = nn.relu(nn.Dense(width, name=f"hidden_{i}")(x))
+        return nn.Dense(1, kernel_init=_small_uniform(), name="out")(x)[..., 0]
+
+
+def actor_layers(hidden: Sequence[int]) -> list[str]:
+    """Dense layer names of the actor, input to output (the order `export` writes)."""
+    return [f"hidden_{i}" for i in range(len(hidden))] + ["out"]
+
+
+def init_critics(critic: Critic, key: jax.Array, n: int, obs_size: int, action_size: int) -> Any:
+    """Parameters of `n` independent critics stacked on a leading axis."""
+    keys = jax.random.split(key, n)
+    obs = jnp.zeros((1, obs_size))
+    act = jnp.zeros((1, action_size))
+    return jax.vmap(lambda k: critic.init(k, obs, act))(keys)
+
+
+def apply_critics(critic: Critic, params: Any, obs: jax.Array, action: jax.Array) -> jax.Array:
+    """Q values of every stacked critic: shape (n_critics, batch)."""
+    return jax.vmap(critic.apply, in_axes=(0, None, None))(params, obs, action)
+
+
+def network_spec(obs_size: int, action_size: int, actor_hidden: Sequence[int], critic_hidden: Sequence[int],
+                 n_critics: int) -> dict[str, Any]:
+    """JSON-able description of both networks (saved next to params and in exports)."""
+    return {
+        "obs_size": int(obs_size),
+        "action_size": int(action_size),
+        "actor": {"hidden": [int(w) for w in actor_hidden], "activation": "relu", "output_activation": "tanh",
+                  "layers": actor_layers(actor_hidden)},
+        "critic": {"hidden": [int(w) for w in critic_hidden], "activation": "relu", "output_activation": "linear",
+                   "inputs": "concat(obs, action)", "count": int(n_critics)},
+    }

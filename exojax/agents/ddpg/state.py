@@ -1,0 +1,174 @@
+"""Train state pytrees, device layout, key streams and `init`.
+
+Every leaf of a `TrainState` carries a leading axis of local devices (the trainer is a
+`jax.pmap` over them; a sweep adds a member axis after it). Parameters, optimiser states,
+normaliser, hparams and counters are identical on every device; env states, OU noise and
+replay-buffer shards differ per device.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+
+from exojax.agents.ddpg import buffer as buffer_lib
+from exojax.agents.ddpg import networks
+from exojax.agents.ddpg import normalizer as norm_lib
+from exojax.agents.ddpg.config import SWEEPABLE, Config
+from exojax.agents.ddpg.losses import ADAM
+from exojax.sim.wrappers import AutoResetWrapper, has_autoreset
+
+AXIS = "devices"
+# Key streams: fold_in(root, constant). Fixed constants (not a split count), so adding a new
+# consumer never shifts the others.
+STREAMS: dict[str, int] = {"init": 1, "env": 2, "explore": 3, "buffer": 4, "target_noise": 5}
+
+
+@struct.dataclass
+class Params:
+    """Online and target networks plus the observation normaliser (always present)."""
+
+    actor: Any
+    critic: Any  # stacked on a leading axis of n_critics
+    target_actor: Any
+    target_critic: Any
+    normalizer: norm_lib.RunningStats
+
+
+@struct.dataclass
+class TrainState:
+    """Everything a training run needs to continue bitwise: checkpoint this."""
+
+    params: Params
+    actor_opt: Any
+    critic_opt: Any
+    env_state: Any  # batched brax State of the AutoResetWrapper-ed env (this device's envs)
+    buffer: buffer_lib.Buffer  # this device's shard
+    ou: jax.Array  # (envs on this device, action_size) OU noise state
+    keys: dict[str, jax.Array]  # stream base keys (per device / iteration keys are folded in)
+    hparams: dict[str, jax.Array]  # the SWEEPABLE scalars as float32 arrays
+    iteration: jax.Array  # int32, iterations done
+    env_steps: jax.Array  # int32, env steps done over all envs and devices
+    updates: jax.Array  # int32, gradient updates done
+    episodes: jax.Array  # int32, episodes completed over all envs
+
+
+@dataclasses.dataclass(frozen=True)
+class Layout:
+    """How the batch splits over devices."""
+
+    devices: tuple[Any, ...] | None  # None: every local device (pmap default, multi-host safe)
+    n_local: int
+    n_global: int
+    envs_per_device: int
+    batch_per_device: int
+    capacity_per_device: int
+
+
+def make_layout(config: Config, devices: Sequence[Any] | None = None) -> Layout:
+    """Split num_envs, batch_size and buffer_size over devices (each must divide evenly).
+
+    devices=None uses all local devices and, under `jax.distributed`, all processes'
+    devices (pmap's collectives span every host). An explicit list is single-process only.
+    """
+    if devices is None:
+        n_local, n_global, devs = jax.local_device_count(), jax.device_count(), None
+    else:
+        devs = tuple(devices)
+        if not devs:
+            raise ValueError("devices must not be empty")
+        if jax.process_count() > 1:
+            raise ValueError("an explicit device list is single-process only; use devices=None with jax.distributed")
+        n_local = n_global = len(devs)
+    for name in ("num_envs", "batch_size", "buffer_size"):
+        v = getattr(config, name)
+        if v % n_global:
+            raise ValueError(f"{name} = {v} must be a multiple of the device count {n_global}")
+    return Layout(devs, n_local, n_global, config.num_envs // n_global, config.batch_size // n_global,
+                  config.buffer_size // n_global)
+
+
+def prepare_env(env: Any) -> Any:
+    """The env with an `AutoResetWrapper` on top unless it already has one."""
+    return env if has_autoreset(env) else AutoResetWrapper(env)
+
+
+def modules(config: Config, action_size: int) -> tuple[networks.Actor, networks.Critic]:
+    """The flax actor and critic modules of `config`."""
+    return networks.Actor(tuple(config.actor_hidden), action_size), networks.Critic(tuple(config.critic_hidden))
+
+
+def n_critics(config: Config) -> int:
+    """2 with twin critics (TD3), else 1."""
+    return 2 if config.twin_critics else 1
+
+
+def hparams_of(config: Config) -> dict[str, jax.Array]:
+    """The sweepable scalars of `config` as float32 arrays."""
+    return {k: jnp.asarray(getattr(config, k), jnp.float32) for k in SWEEPABLE}
+
+
+def root_key(seed: int | jax.Array) -> jax.Array:
+    """Raw uint32 key of an int seed (a key passes through)."""
+    if isinstance(seed, (int, np.integer)):
+        return jax.random.PRNGKey(int(seed))
+    return jnp.asarray(seed)
+
+
+def env_sizes(env: Any) -> tuple[int, int]:
+    """(observation size, action size) without running the env (shape evaluation only)."""
+    shape = jax.eval_shape(env.reset, jax.random.PRNGKey(0)).obs.shape
+    return int(shape[-1]), int(env.action_size)
+
+
+def strong(tree: Any) -> Any:
+    """Every leaf with a strong (non-weak) dtype.
+
+    Envs return Python-float rewards etc. that become weak-typed arrays; a state whose weak
+    flags differ from the previous call's makes the compiled chunk recompile.
+    """
+    return jax.tree.map(lambda x: jax.lax.convert_element_type(x, jnp.result_type(x)), tree)
+
+
+def init_device(env: Any, config: Config, lay: Layout, key: jax.Array, hparams: dict[str, jax.Array]) -> TrainState:
+    """One device's (one member's) initial train state; call inside pmap over AXIS."""
+    dev = jax.lax.axis_index(AXIS)
+    streams = {name: jax.random.fold_in(key, c) for name, c in STREAMS.items()}
+    obs_size, action_size = env_sizes(env)
+    actor, critic = modules(config, action_size)
+    k_actor, k_critic = jax.random.split(streams["init"])
+    actor_params = actor.init(k_actor, jnp.zeros((1, obs_size)))
+    critic_params = networks.init_critics(critic, k_critic, n_critics(config), obs_size, action_size)
+    env_keys = jax.random.split(jax.random.fold_in(streams["env"], dev), lay.envs_per_device)
+    env_state = strong(jax.vmap(env.reset)(env_keys))
+    params = Params(actor=actor_params, critic=critic_params, target_actor=actor_params, target_critic=critic_params,
+                    normalizer=norm_lib.init(obs_size))
+    zero = jnp.zeros((), jnp.int32)
+    return TrainState(
+        params=params, actor_opt=ADAM.init(actor_params), critic_opt=ADAM.init(critic_params), env_state=env_state,
+        buffer=buffer_lib.init(lay.capacity_per_device, obs_size, action_size),
+        ou=jnp.zeros((lay.envs_per_device, action_size), jnp.float32),
+        keys={k: streams[k] for k in ("explore", "buffer", "target_noise")},
+        hparams={k: jnp.asarray(v, jnp.float32) for k, v in hparams.items()},
+        iteration=zero, env_steps=zero, updates=zero, episodes=zero)
+
+
+def init(env: Any, config: Config, seed: int | jax.Array, *, devices: Sequence[Any] | None = None) -> TrainState:
+    """Initial train state for `seed`, replicated / sharded over the devices (leading axis)."""
+    env = prepare_env(env)
+    lay = make_layout(config, devices)
+    key = root_key(seed)
+    fn = jax.pmap(lambda k, hp: init_device(env, config, lay, k, hp), axis_name=AXIS, devices=lay.devices)
+    keys = jnp.broadcast_to(key, (lay.n_local,) + key.shape)
+    hp = jax.tree.map(lambda v: jnp.broadcast_to(v, (lay.n_local,)), hparams_of(config))
+    return fn(keys, hp)
+
+
+def unreplicate(tree: Any) -> Any:
+    """Device 0's copy of a replicated pytree, as host numpy arrays."""
+    return jax.tree.map(lambda x: np.asarray(x[0]), jax.device_get(tree))

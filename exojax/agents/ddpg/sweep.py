@@ -1,0 +1,127 @@
+"""Sweeps: many seeds and scalar hyperparameters trained as ONE vmapped compiled program.
+
+Members share every structural setting of `config` (widths, num_envs, batch, ...); each has
+its own seed and its own values of the `SWEEPABLE` scalars (actor_lr, critic_lr, gamma,
+tau, noise_sigma, target_noise, target_noise_clip), which live as arrays in
+`TrainState.hparams`. The chunk is `pmap(vmap(chunk))`: leaves carry (device, member, ...).
+Member i's result equals training `config.replace(**hparams_i)` with seed_i alone up to
+float rounding (vmapped matmuls may sum in another order; see tests/test_ddpg_sweep.py).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any, Callable, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from exojax.agents.ddpg.config import SWEEPABLE, Config
+from exojax.agents.ddpg.state import AXIS, Params, TrainState, init_device, make_layout, prepare_env, root_key
+from exojax.agents.ddpg.train import TIMING_KEYS, TrainChunk, chunk_body, default_chunk_iterations
+
+
+def member_hparams(config: Config, n: int, hparams: dict[str, Sequence[float] | float] | None) -> dict[str, np.ndarray]:
+    """(n,) float32 arrays of every sweepable scalar; unspecified ones take config's value."""
+    hparams = dict(hparams or {})
+    unknown = sorted(set(hparams) - set(SWEEPABLE))
+    if unknown:
+        raise ValueError(f"sweep hparams {unknown} cannot be vmapped; sweepable: {', '.join(SWEEPABLE)} "
+                         "(structural settings need separate runs)")
+    out = {}
+    for k in SWEEPABLE:
+        v = np.asarray(hparams.get(k, getattr(config, k)), np.float32)
+        if v.ndim == 0:
+            v = np.full((n,), v, np.float32)
+        if v.shape != (n,):
+            raise ValueError(f"sweep hparam {k} has {v.shape[0] if v.ndim else 1} values, expected {n} (one per seed)")
+        out[k] = v
+    return out
+
+
+def init_sweep(env: Any, config: Config, seeds: Sequence[int], hparams: dict[str, Any] | None = None, *,
+               devices: Sequence[Any] | None = None) -> TrainState:
+    """Initial states of all members: leaves (local devices, members, ...)."""
+    env = prepare_env(env)
+    lay = make_layout(config, devices)
+    n = len(seeds)
+    if n < 1:
+        raise ValueError("a sweep needs at least one seed")
+    keys = jnp.stack([root_key(s) for s in seeds])
+    hp = member_hparams(config, n, hparams)
+    fn = jax.pmap(jax.vmap(lambda k, h: init_device(env, config, lay, k, h)), axis_name=AXIS, devices=lay.devices)
+    rep = lambda x: jnp.broadcast_to(x, (lay.n_local,) + x.shape)  # noqa: E731
+    return fn(rep(keys), jax.tree.map(lambda v: rep(jnp.asarray(v)), hp))
+
+
+def make_sweep_chunk(env: Any, config: Config, iterations: int, *, devices: Sequence[Any] | None = None) -> TrainChunk:
+    """Compiled `chunk(state) -> (state, metrics)` over all members; metrics leaves (devices, members)."""
+    env = prepare_env(env)
+    lay = make_layout(config, devices)
+    counter = [0]
+    fn = jax.pmap(jax.vmap(chunk_body(env, config, lay, iterations, counter)), axis_name=AXIS, devices=lay.devices,
+                  donate_argnums=0)
+    return TrainChunk(fn, counter, iterations, lay)
+
+
+@dataclasses.dataclass
+class SweepResult:
+    """Per-member results: metrics rows hold (members,) arrays; params leaves lead with members."""
+
+    config: Config
+    seeds: list[int]
+    hparams: dict[str, np.ndarray]
+    metrics: list[dict[str, Any]]
+    params: Params
+    state: TrainState
+
+    def member_params(self, i: int) -> Params:
+        """Member i's parameters."""
+        return jax.tree.map(lambda x: x[i], self.params)
+
+    def summary(self) -> list[dict[str, Any]]:
+        """One row per member: seed, its hparams and its last chunk's metrics."""
+        last = self.metrics[-1] if self.metrics else {}
+        rows = []
+        for i, s in enumerate(self.seeds):
+            row: dict[str, Any] = {"member": i, "seed": s}
+            row.update({k: float(v[i]) for k, v in self.hparams.items()})
+            row.update({k: (np.asarray(v)[i].item() if np.ndim(v) else v) for k, v in last.items()})
+            rows.append(row)
+        return rows
+
+
+def sweep(env: Any, config: Config, *, seeds: Sequence[int], num_env_steps: int,
+          hparams: dict[str, Any] | None = None, iterations_per_chunk: int | None = None,
+          devices: Sequence[Any] | None = None, progress_fn: Callable[[dict[str, Any]], None] | None = None
+          ) -> SweepResult:
+    """Train every member (seed_i, hparams_i) for `num_env_steps` env steps each, in one program."""
+    import time
+
+    env = prepare_env(env)
+    seeds = [int(s) for s in seeds]
+    hp = member_hparams(config, len(seeds), hparams)
+    state = init_sweep(env, config, seeds, hp, devices=devices)
+    total = math.ceil(num_env_steps / config.num_envs)
+    per = iterations_per_chunk or default_chunk_iterations(total)
+    chunks: dict[int, TrainChunk] = {}
+    history: list[dict[str, Any]] = []
+    done = 0
+    while done < total:
+        n = min(per, total - done)
+        if n not in chunks:
+            chunks[n] = make_sweep_chunk(env, config, n, devices=devices)
+        t0 = time.perf_counter()
+        state, m = chunks[n](state)
+        row: dict[str, Any] = {k: np.asarray(v)[0] for k, v in jax.device_get(m).items()}
+        dt = time.perf_counter() - t0
+        done += n
+        row.update({TIMING_KEYS[0]: dt, "env_steps_per_s": n * config.num_envs * len(seeds) / dt,
+                    "updates_per_s": n * config.updates_per_iteration * len(seeds) / dt})
+        history.append(row)
+        if progress_fn is not None:
+            progress_fn(row)
+    params = jax.tree.map(lambda x: np.asarray(x[0]), jax.device_get(state.params))
+    return SweepResult(config=config, seeds=seeds, hparams=hp, metrics=history, params=params, state=state)

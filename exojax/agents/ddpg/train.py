@@ -1,0 +1,334 @@
+"""The fused training step (`make_train_chunk`) and the thin host loop (`train`).
+
+One *iteration* steps every env once with the noisy policy (uniform random actions during
+warm-up), inserts the transitions into the replay buffer, updates the observation
+normaliser, then runs `updates_per_iteration` gradient updates (a `lax.scan`, each update
+samples its own batch). A *chunk* is `iterations` iterations under `lax.scan`, compiled
+once as a `jax.pmap` over the devices: envs, buffer shards and per-device RNG (fold_in of
+the device index) are split; gradients are pmean-ed, so parameters stay identical. The host
+sees the train state again only between chunks (progress, logging, checkpoints).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from exojax.agents.ddpg import buffer as buffer_lib
+from exojax.agents.ddpg import losses, networks, noise
+from exojax.agents.ddpg import normalizer as norm_lib
+from exojax.agents.ddpg.config import Config
+from exojax.agents.ddpg.state import (AXIS, Layout, Params, TrainState, env_sizes, init, make_layout, modules,
+                                      prepare_env, strong, unreplicate)
+
+# Metrics that describe time, not learning: left out of reproducibility comparisons.
+TIMING_KEYS = ("wall_s", "env_steps_per_s", "updates_per_s", "eta_s")
+
+
+def make_iteration(env: Any, config: Config, lay: Layout, trace_counter: list[int] | None = None
+                   ) -> Callable[[TrainState], tuple[TrainState, dict[str, jax.Array]]]:
+    """One iteration for one device (and one sweep member); runs inside pmap over AXIS."""
+    obs_size, action_size = env_sizes(env)
+    actor, critic = modules(config, action_size)
+    clip = config.obs_clip
+    use_norm = config.normalize_observations
+    G = config.updates_per_iteration
+    always_update = config.warmup_steps <= config.num_envs  # past warm-up after the first step
+
+    def update_once(carry: tuple, g: jax.Array, *, buf: buffer_lib.Buffer, stats: Any, k_buf: jax.Array,
+                    k_tn: jax.Array, hp: dict[str, jax.Array]) -> tuple[tuple, dict[str, jax.Array]]:
+        params, aopt, copt, n_upd = carry
+        batch = buffer_lib.sample(buf, jax.random.fold_in(k_buf, g), lay.batch_per_device)
+        (closs, aux), cgrads = jax.value_and_grad(losses.critic_loss, has_aux=True)(
+            params.critic, params.target_actor, params.target_critic, batch, jax.random.fold_in(k_tn, g), hp,
+            actor=actor, critic=critic, stats=stats, obs_clip=clip)
+        critic_p, copt = losses.adam_step(params.critic, copt, losses.pmean(cgrads, AXIS), hp["critic_lr"])
+
+        def actor_and_targets(args: tuple) -> tuple[tuple, jax.Array, jax.Array]:
+            actor_p, aopt_, t_actor, t_critic = args
+            aloss, agrads = jax.value_and_grad(losses.actor_loss)(actor_p, critic_p, batch, actor=actor,
+                                                                  critic=critic, stats=stats, obs_clip=clip)
+            actor_p, aopt_ = losses.adam_step(actor_p, aopt_, losses.pmean(agrads, AXIS), hp["actor_lr"])
+            t_actor = losses.soft_update(t_actor, actor_p, hp["tau"])
+            t_critic = losses.soft_update(t_critic, critic_p, hp["tau"])
+            return (actor_p, aopt_, t_actor, t_critic), aloss, jnp.ones((), jnp.float32)
+
+        args = (params.actor, aopt, params.target_actor, params.target_critic)
+        if config.policy_delay == 1:
+            (actor_p, aopt, t_actor, t_critic), aloss, did = actor_and_targets(args)
+        else:
+            (actor_p, aopt, t_actor, t_critic), aloss, did = jax.lax.cond(
+                n_upd % config.policy_delay == 0, actor_and_targets,
+                lambda a: (a, jnp.zeros((), jnp.float32), jnp.zeros((), jnp.float32)), args)
+        params = params.replace(actor=actor_p, critic=critic_p, target_actor=t_actor, target_critic=t_critic)
+        m = {"critic_loss": closs, "actor_loss": aloss, "actor_updated": did, "q_mean": aux["q_mean"]}
+        return (params, aopt, copt, n_upd + 1), losses.pmean(m, AXIS)
+
+    def iteration(state: TrainState) -> tuple[TrainState, dict[str, jax.Array]]:
+        if trace_counter is not None:
+            trace_counter[0] += 1  # Python side effect: runs once per trace, never per step
+        dev = jax.lax.axis_index(AXIS)
+        hp = state.hparams
+
+        def key(name: str) -> jax.Array:
+            return jax.random.fold_in(jax.random.fold_in(state.keys[name], dev), state.iteration)
+
+        k_noise, k_random = jax.random.split(key("explore"))
+        p = state.params
+        stats = p.normalizer if use_norm else None
+        obs = state.env_state.obs
+        mu = actor.apply(p.actor, norm_lib.normalize(stats, obs, clip))
+        ou = state.ou
+        if config.exploration == "ou":
+            ou = noise.ou_step(k_noise, ou, hp["noise_sigma"], config.ou_theta, config.ou_dt)
+            act = jnp.clip(mu + ou, -1.0, 1.0)
+        else:
+            act = noise.gaussian(k_noise, mu, hp["noise_sigma"])
+        random_act = jax.random.uniform(k_random, act.shape, minval=-1.0, maxval=1.0)
+        act = jnp.where(state.env_steps < config.warmup_steps, random_act, act)
+
+        nstate = strong(jax.vmap(env.step)(state.env_state, act))
+        done = jnp.asarray(nstate.done, jnp.float32)
+        trunc = jnp.asarray(nstate.info["truncation"], jnp.float32) if "truncation" in nstate.info \
+            else jnp.zeros_like(done)
+        terminated = done * (1.0 - trunc)
+        reward = jnp.asarray(nstate.reward, jnp.float32)
+        buf = buffer_lib.insert(state.buffer, {
+            "obs": obs, "action": act, "reward": reward, "next_obs": nstate.info["final_obs"],
+            "terminated": terminated, "truncated": trunc})
+        if config.exploration == "ou":
+            ou = noise.ou_reset(ou, done)
+        normalizer = norm_lib.update(p.normalizer, obs, AXIS) if use_norm else p.normalizer
+        env_steps = state.env_steps + config.num_envs
+        p = p.replace(normalizer=normalizer)
+        stats = normalizer if use_norm else None  # frozen for this iteration's updates
+
+        body = lambda c, g: update_once(c, g, buf=buf, stats=stats, k_buf=key("buffer"),  # noqa: E731
+                                        k_tn=key("target_noise"), hp=hp)
+
+        def do_updates(carry: tuple) -> tuple[tuple, dict[str, jax.Array]]:
+            carry, m = jax.lax.scan(body, carry, jnp.arange(G, dtype=jnp.int32))
+            n_actor = jnp.sum(m["actor_updated"])
+            out = {"critic_loss": jnp.mean(m["critic_loss"]), "q_mean": jnp.mean(m["q_mean"]),
+                   "actor_loss": jnp.sum(m["actor_loss"]) / jnp.maximum(n_actor, 1.0),
+                   "actor_updates": n_actor, "updated": jnp.ones((), jnp.float32)}
+            return carry, out
+
+        def no_updates(carry: tuple) -> tuple[tuple, dict[str, jax.Array]]:
+            z = jnp.zeros((), jnp.float32)
+            return carry, {"critic_loss": z, "q_mean": z, "actor_loss": z, "actor_updates": z, "updated": z}
+
+        carry = (p, state.actor_opt, state.critic_opt, state.updates)
+        if always_update:
+            carry, um = do_updates(carry)
+        else:
+            carry, um = jax.lax.cond(env_steps >= config.warmup_steps, do_updates, no_updates, carry)
+        p, aopt, copt, updates = carry
+
+        ep_done = jnp.asarray(nstate.info["episode_done"], jnp.float32)
+        psum = lambda x: jax.lax.psum(jnp.sum(x), AXIS)  # noqa: E731
+        n_ep = psum(ep_done)
+        m = {"episodes": n_ep, "terminations": psum(terminated), "truncations": psum(trunc),
+             "reward_sum": psum(reward), **um}
+        for k, v in nstate.info["episode"].items():
+            m[f"episode_sum/{k}"] = psum(jnp.asarray(v, jnp.float32) * ep_done)
+        new = state.replace(params=p, actor_opt=aopt, critic_opt=copt, env_state=nstate, buffer=buf, ou=ou,
+                            iteration=state.iteration + 1, env_steps=env_steps, updates=updates,
+                            episodes=state.episodes + n_ep.astype(jnp.int32))
+        return new, m
+
+    return iteration
+
+
+def reduce_metrics(per_it: dict[str, jax.Array], state: TrainState, config: Config) -> dict[str, jax.Array]:
+    """Per-iteration metrics (leading axis = iteration) -> one row for the chunk."""
+    n_ep = jnp.sum(per_it["episodes"])
+    n_upd_it = jnp.sum(per_it["updated"])
+    nan = jnp.float32(jnp.nan)
+
+    def over_updates(x: jax.Array) -> jax.Array:
+        return jnp.where(n_upd_it > 0, jnp.sum(x * per_it["updated"]) / jnp.maximum(n_upd_it, 1.0), nan)
+
+    n_actor = jnp.sum(per_it["actor_updates"])
+    out = {
+        "env_steps": state.env_steps, "updates": state.updates, "iteration": state.iteration,
+        "episodes_total": state.episodes, "utd": jnp.float32(config.utd),
+        "episodes": n_ep, "terminations": jnp.sum(per_it["terminations"]),
+        "truncations": jnp.sum(per_it["truncations"]),
+        "reward_mean": jnp.sum(per_it["reward_sum"]) / (per_it["reward_sum"].shape[0] * config.num_envs),
+        "critic_loss": over_updates(per_it["critic_loss"]), "q_mean": over_updates(per_it["q_mean"]),
+        "actor_loss": jnp.where(n_actor > 0, jnp.sum(per_it["actor_loss"] * per_it["actor_updates"])
+                                / jnp.maximum(n_actor, 1.0), nan),
+    }
+    for k, v in per_it.items():
+        if k.startswith("episode_sum/"):
+            name = k.split("/", 1)[1]
+            out[f"episode/{name}"] = jnp.where(n_ep > 0, jnp.sum(v) / jnp.maximum(n_ep, 1.0), nan)
+    return out
+
+
+def chunk_body(env: Any, config: Config, lay: Layout, iterations: int, trace_counter: list[int] | None = None
+               ) -> Callable[[TrainState], tuple[TrainState, dict[str, jax.Array]]]:
+    """`iterations` iterations under lax.scan plus the chunk's metrics row (one device, one member)."""
+    iteration = make_iteration(env, config, lay, trace_counter)
+
+    def run(state: TrainState) -> tuple[TrainState, dict[str, jax.Array]]:
+        state, per_it = jax.lax.scan(lambda s, _: iteration(s), state, None, length=iterations)
+        return state, reduce_metrics(per_it, state, config)
+
+    return run
+
+
+class TrainChunk:
+    """A compiled chunk: `chunk(state) -> (state, metrics)`; the input state is donated.
+
+    `trace_count` says how many times the iteration body was traced (1 after any number of
+    calls with same-shaped states).
+    """
+
+    def __init__(self, fn: Callable, counter: list[int], iterations: int, layout: Layout) -> None:
+        self._fn, self._counter, self.iterations, self.layout = fn, counter, iterations, layout
+
+    def __call__(self, state: TrainState) -> tuple[TrainState, dict[str, jax.Array]]:
+        return self._fn(state)
+
+    @property
+    def trace_count(self) -> int:
+        """Traces of the iteration body so far."""
+        return self._counter[0]
+
+
+def make_train_chunk(env: Any, config: Config, iterations: int, *, devices: Sequence[Any] | None = None) -> TrainChunk:
+    """One compiled function running `iterations` fused iterations on every device.
+
+    Takes and returns a `TrainState` from `init` (donated: do not reuse the input); metrics
+    are replicated over devices (take `[0]`, or use `host_metrics`).
+    """
+    if iterations < 1:
+        raise ValueError(f"iterations must be >= 1, got {iterations}")
+    env = prepare_env(env)
+    lay = make_layout(config, devices)
+    counter = [0]
+    fn = jax.pmap(chunk_body(env, config, lay, iterations, counter), axis_name=AXIS, devices=lay.devices,
+                  donate_argnums=0)
+    return TrainChunk(fn, counter, iterations, lay)
+
+
+def host_metrics(metrics: dict[str, jax.Array]) -> dict[str, float | int]:
+    """Device-replicated metrics (leading device axis, maybe a member axis) -> device 0 on host."""
+    out = {}
+    for k, v in jax.device_get(metrics).items():
+        x = np.asarray(v)[0]
+        out[k] = x.item() if x.ndim == 0 else x
+    return out
+
+
+@dataclasses.dataclass
+class TrainResult:
+    """What `train` returns: final params (host numpy), metrics rows, the final train state."""
+
+    params: Params  # device 0's copy, numpy leaves
+    config: Config
+    metrics: list[dict[str, Any]]
+    state: TrainState  # device-resident (leading device axis); continue with make_train_chunk
+    network: dict[str, Any]  # networks.network_spec, saved beside params
+
+
+def default_chunk_iterations(total_iterations: int) -> int:
+    """About 20 progress rows per run, at most 1000 iterations per chunk."""
+    return max(1, min(1000, math.ceil(total_iterations / 20)))
+
+
+def format_progress(row: dict[str, Any], total_env_steps: int) -> str:
+    """One human-readable progress line."""
+    ret = row.get("episode/return", float("nan"))
+    return (f"env steps {row['env_steps']:>10,d}/{total_env_steps:,d}  updates {row['updates']:>9,d}  "
+            f"UTD {row['utd']:.4g}  return {ret:9.3f}  critic {row['critic_loss']:.3g}  "
+            f"{row['env_steps_per_s']:,.0f} env steps/s  {row['updates_per_s']:,.0f} updates/s  "
+            f"ETA {row['eta_s']:,.0f} s")
+
+
+def train(env: Any, config: Config, *, seed: int, num_env_steps: int,
+          progress_fn: Callable[[dict[str, Any]], None] | None = None, checkpoint_dir: str | Path | None = None,
+          checkpoint_every: int = 1, keep_checkpoints: int = 3, save_buffer: bool = True,
+          iterations_per_chunk: int | None = None, devices: Sequence[Any] | None = None,
+          verbose: bool = False) -> TrainResult:
+    """Train DDPG / TD3 on a brax `env` for `num_env_steps` env steps (rounded up to whole iterations).
+
+    progress_fn(row) is called after every chunk with its metrics row (plus wall_s,
+    env_steps_per_s, updates_per_s, eta_s); verbose=True prints a progress line to stderr.
+    With checkpoint_dir, the state is saved (orbax, atomic, last `keep_checkpoints` kept)
+    every `checkpoint_every` chunks and at the end, and an existing checkpoint there is
+    resumed from (same config and chunking give bitwise the same result as an
+    uninterrupted run). save_buffer=False leaves the replay buffer out of checkpoints.
+    """
+    from exojax.agents.ddpg import checkpoint as ckpt
+
+    if num_env_steps < 1:
+        raise ValueError(f"num_env_steps must be >= 1, got {num_env_steps}")
+    env = prepare_env(env)
+    total_iters = math.ceil(num_env_steps / config.num_envs)
+    total_steps = total_iters * config.num_envs
+    chunk_iters = iterations_per_chunk or default_chunk_iterations(total_iters)
+    state = init(env, config, seed, devices=devices)
+    history: list[dict[str, Any]] = []
+    if checkpoint_dir is not None and ckpt.latest_step(checkpoint_dir) is not None:
+        state, meta = ckpt.restore(checkpoint_dir, state)
+        history = list(meta.get("metrics", []))
+    chunks: dict[int, TrainChunk] = {}
+    done_iters = int(np.asarray(jax.device_get(state.iteration))[0])
+    n_chunk = 0
+    t_start = time.perf_counter()
+    while done_iters < total_iters:
+        n = min(chunk_iters, total_iters - done_iters)
+        if n not in chunks:
+            chunks[n] = make_train_chunk(env, config, n, devices=devices)
+        t0 = time.perf_counter()
+        state, m = chunks[n](state)
+        row = host_metrics(m)  # blocks until the chunk is done
+        dt = time.perf_counter() - t0
+        done_iters += n
+        n_chunk += 1
+        elapsed = time.perf_counter() - t_start
+        row.update(wall_s=dt, env_steps_per_s=n * config.num_envs / dt,
+                   updates_per_s=n * config.updates_per_iteration / dt,
+                   eta_s=elapsed / n_chunk * math.ceil((total_iters - done_iters) / chunk_iters))
+        history.append(row)
+        if progress_fn is not None:
+            progress_fn(row)
+        if verbose:
+            print(format_progress(row, total_steps), file=sys.stderr, flush=True)
+        if checkpoint_dir is not None and (n_chunk % checkpoint_every == 0 or done_iters >= total_iters):
+            ckpt.save(checkpoint_dir, state, config=config, metrics=history, keep=keep_checkpoints,
+                      save_buffer=save_buffer)
+    obs_size, action_size = env_sizes(env)
+    spec = networks.network_spec(obs_size, action_size, config.actor_hidden, config.critic_hidden,
+                                 2 if config.twin_critics else 1)
+    return TrainResult(params=unreplicate(state.params), config=config, metrics=history, state=state, network=spec)
+
+
+def make_policy(result: TrainResult | Params, config: Config | None = None) -> Callable[[Any], jax.Array]:
+    """Deterministic policy obs -> action in [-1, 1] (jitted; a single obs or a batch)."""
+    params = result.params if isinstance(result, TrainResult) else result
+    config = result.config if isinstance(result, TrainResult) else config
+    if config is None:
+        raise ValueError("make_policy(params) needs the config the params were trained with")
+    actor_params = params.actor
+    action_size = int(np.shape(jax.tree.leaves(actor_params["params"]["out"]["bias"])[0])[-1])
+    actor, _ = modules(config, action_size)
+    stats = params.normalizer if config.normalize_observations else None
+    clip = config.obs_clip
+
+    @jax.jit
+    def policy(obs: jax.Array) -> jax.Array:
+        return actor.apply(actor_params, norm_lib.normalize(stats, jnp.asarray(obs, jnp.float32), clip))
+
+    return policy

@@ -1,0 +1,77 @@
+"""Numpy-only loader of exported policies (no jax import): `load(folder) -> Policy`.
+
+`policy(obs)` -> action in [-1, 1] (obs of shape (obs_size,) or (batch, obs_size));
+`policy.torque(obs)` -> action * action scale (e.g. N m per exo joint). The manifest's
+other fields (observation layout, ...) are in `policy.manifest`.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+FORMAT = "exojax-policy"
+
+
+class Policy:
+    """A deterministic MLP actor: relu hidden layers, tanh output, optional obs normalisation."""
+
+    def __init__(self, manifest: dict[str, Any], arrays: dict[str, np.ndarray], folder: Path | None = None) -> None:
+        self.manifest = manifest
+        self.folder = folder
+        net = manifest["network"]
+        self.obs_size = int(net["obs_size"])
+        self.action_size = int(net["action_size"])
+        self.layers = [(np.asarray(arrays[f"layer_{i}_kernel"], np.float64), np.asarray(arrays[f"layer_{i}_bias"],
+                        np.float64)) for i in range(int(net["n_layers"]))]
+        norm = manifest["obs_normalization"]
+        self.normalize = bool(norm["enabled"])
+        self.obs_mean = np.asarray(arrays["obs_mean"], np.float64)
+        self.obs_std = np.asarray(arrays["obs_std"], np.float64)
+        self.obs_clip = float(norm["clip"])
+        self.action_scale = np.asarray(manifest["action"]["scale"], np.float64)
+        self.action_names = list(manifest["action"]["names"])
+        self.action_unit = manifest["action"].get("unit", "")
+
+    def __call__(self, obs: Any) -> np.ndarray:
+        """Action(s) in [-1, 1] for one observation or a batch."""
+        x = np.asarray(obs, np.float64)
+        if x.shape[-1] != self.obs_size:
+            raise ValueError(f"observation has {x.shape[-1]} entries, the policy expects {self.obs_size}")
+        if self.normalize:
+            x = np.clip((x - self.obs_mean) / self.obs_std, -self.obs_clip, self.obs_clip)
+        for kernel, bias in self.layers[:-1]:
+            x = np.maximum(x @ kernel + bias, 0.0)
+        kernel, bias = self.layers[-1]
+        return np.tanh(x @ kernel + bias)
+
+    def torque(self, obs: Any) -> np.ndarray:
+        """Physical command: action * action scale (N m for the exo policy)."""
+        return self(obs) * self.action_scale
+
+
+def load(folder: str | Path) -> Policy:
+    """Read `folder`/manifest.json and `folder`/actor.npz (pickle disabled)."""
+    folder = Path(folder)
+    man_path, npz_path = folder / "manifest.json", folder / "actor.npz"
+    for p in (man_path, npz_path):
+        if not p.is_file():
+            raise FileNotFoundError(f"policy file {p} does not exist")
+    try:
+        manifest = json.loads(man_path.read_text())
+    except json.JSONDecodeError as err:
+        raise ValueError(f"{man_path}: not valid JSON: {err}") from None
+    if manifest.get("format") != FORMAT:
+        raise ValueError(f"{man_path}: format is {manifest.get('format')!r}, expected {FORMAT!r}")
+    try:
+        with np.load(npz_path, allow_pickle=False) as data:
+            arrays = {k: data[k] for k in data.files}
+    except Exception as err:
+        raise ValueError(f"{npz_path}: unreadable: {err}") from None
+    try:
+        return Policy(manifest, arrays, folder)
+    except KeyError as err:
+        raise ValueError(f"{folder}: policy is missing {err}") from None
