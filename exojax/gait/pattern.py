@@ -189,6 +189,8 @@ def load_set(name_or_path: str | Path) -> PatternSet:
                 statistic=row["statistic"],
             )
         )
+    if not patterns:
+        raise PatternError(f"{index_path}: no patterns listed")
     listed = {(folder / f).resolve() for f in seen_files}
     for csv_path in sorted(folder.rglob("*.csv")):
         if csv_path.name == "index.csv" and csv_path.parent == folder:
@@ -197,8 +199,6 @@ def load_set(name_or_path: str | Path) -> PatternSet:
             raise PatternError(
                 f"{csv_path}: not listed in {index_path} (add an index row for it or move it out)"
             )
-    if not patterns:
-        raise PatternError(f"{index_path}: no patterns listed")
     return PatternSet(patterns=tuple(patterns), folder=folder, set=set_name)
 
 
