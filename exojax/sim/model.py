@@ -127,8 +127,11 @@ class ModelConfig:
     physics_dt: float = 0.005
     control_dt: float = 0.01
     solver: Literal["Newton", "CG"] = "Newton"
-    iterations: int = 2
-    ls_iterations: int = 4
+    # Newton 4 / line search 8: MJX and native MuJoCo then agree to 0.25 deg over 1 s;
+    # 2 / 4 runs ~1.8x faster but the two unconverged solves drift 3.5 deg apart, and
+    # 1 iteration blows up with foot contacts (docs/model.md has the measurements).
+    iterations: int = 4
+    ls_iterations: int = 8
     integrator: Literal["implicitfast", "Euler", "RK4"] = "implicitfast"
     cone: Literal["pyramidal", "elliptic"] = "pyramidal"
     # Exo motors: joint torque = exo_gear * ctrl. gear 1 -> ctrl in Nm with ctrlrange and
