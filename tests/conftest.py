@@ -6,3 +6,10 @@ from exojax.devices import configure_host_devices
 
 configure_host_devices(2)
 os.environ.setdefault("MPLBACKEND", "Agg")
+
+# Identical programs compiled by different tests (the env's vmapped step, say) hit this
+# cache instead of compiling again; it lives beside pytest's own cache.
+import jax  # noqa: E402
+
+jax.config.update("jax_compilation_cache_dir", os.path.join(os.path.dirname(__file__), "..", ".pytest_cache", "jax"))
+jax.config.update("jax_persistent_cache_min_compile_time_secs", 2.0)

@@ -1,0 +1,1 @@
+"""Evaluation: the paper's two-stage protocol, baseline controllers, tables and figures."""

@@ -1,0 +1,71 @@
+"""Tables shaped like the paper's: MAE per joint (degrees), mean and SD over episodes.
+
+Every table is a list of rows (dicts) written both as CSV and as Markdown. The SD is the
+sample standard deviation over episodes (ddof = 1; 0 for a single episode).
+"""
+
+from __future__ import annotations
+
+import csv
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+JOINTS = ("hip", "knee", "ankle")
+STAT_COLUMNS = ("joint", "mae_deg_mean", "mae_deg_sd", "episodes")
+
+
+def _stats(values: np.ndarray) -> tuple[float, float]:
+    values = np.asarray(values, np.float64)
+    sd = float(values.std(ddof=1)) if len(values) > 1 else 0.0
+    return float(values.mean()), sd
+
+
+def overall(episodes: Sequence[dict], joints: Sequence[str] = JOINTS) -> list[dict]:
+    """One row per joint: mean and SD of the per-episode MAE."""
+    rows = []
+    for j in joints:
+        m, s = _stats([e[f"mae_{j}_deg"] for e in episodes])
+        rows.append({"joint": j, "mae_deg_mean": m, "mae_deg_sd": s, "episodes": len(episodes)})
+    return rows
+
+
+def grouped(episodes: Sequence[dict], key: str, joints: Sequence[str] = JOINTS) -> list[dict]:
+    """One row per (group, joint), groups in first-seen order (the protocol's order)."""
+    groups: dict = {}
+    for e in episodes:
+        groups.setdefault(e[key], []).append(e)
+    rows = []
+    for g, members in groups.items():
+        for r in overall(members, joints):
+            rows.append({key: g, **r})
+    return rows
+
+
+def write_csv(path: Path, rows: list[dict]) -> None:
+    """Write rows (same keys each) as CSV; floats with 4 decimals."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: f"{v:.4f}" if isinstance(v, float) else v for k, v in r.items()})
+
+
+def markdown(rows: list[dict], title: str | None = None) -> str:
+    """Rows as a Markdown table (floats with 2 decimals, degrees)."""
+    cols = list(rows[0])
+    fmt = lambda v: f"{v:.2f}" if isinstance(v, float) else str(v)
+    lines = [f"### {title}", ""] if title else []
+    lines += ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    lines += ["| " + " | ".join(fmt(r[c]) for c in cols) + " |" for r in rows]
+    return "\n".join(lines) + "\n"
+
+
+def pivot_by_joint(rows: list[dict], key: str) -> list[dict]:
+    """(group, joint) rows -> one row per group with `hip`, `knee`, `ankle` = "mean +- sd"."""
+    out: dict = {}
+    for r in rows:
+        out.setdefault(r[key], {key: r[key]})[r["joint"]] = f"{r['mae_deg_mean']:.2f} ± {r['mae_deg_sd']:.2f}"
+    return list(out.values())

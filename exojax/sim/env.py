@@ -1,0 +1,356 @@
+"""The batched exoskeleton gait environment (brax `Env` interface, pure, jit/vmap-able).
+
+One episode is one gait cycle of a desired pattern: `round(stride_time / control_dt)`
+control steps. Every episode draws its own desired pattern and scale, a post-stroke
+baseline pattern and scale, and the user's strength (PD gains, torque limit). The user's
+affected leg is driven toward the scaled baseline by the user's own torque actuators; the
+exoskeleton policy must override it (and the passive muscles) to track the desired pattern.
+
+Time: the gait phase at control step k is k * control_dt / stride_time; desired and
+baseline are read at the same phase (the user walks at the desired cadence), the healthy leg
+half a cycle later. The end of the cycle is a truncation (`info["truncation"] = 1`, bootstrap);
+a non-finite physics state is a termination, counted in `metrics["failure"]`, and its
+observation / reward are replaced by finite values so no NaN leaves the env.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from brax.envs.base import Env, State
+from flax import struct
+from mujoco import mjx
+
+from exojax import gait
+from exojax.sim.env_config import EnvConfig
+from exojax.sim.model import ExoModel, build_model, foot_vertical_force
+from exojax.sim.observation import JOINTS, observation_layout
+from exojax.sim.reward import RewardWeights, tracking_reward
+
+
+@struct.dataclass
+class EpisodeSpec:
+    """What one episode is: which patterns, which scales, which user.
+
+    Fields are scalars per env (arrays of them under vmap). `reset_to` accepts any spec,
+    so evaluation protocols and users' own patterns run through the same env.
+    """
+
+    desired_index: jax.Array
+    desired_scale: jax.Array
+    baseline_index: jax.Array
+    baseline_scale: jax.Array
+    kp: jax.Array
+    kd: jax.Array
+    user_torque_limit: jax.Array
+
+
+class ExoGaitEnv(Env):
+    """Exoskeleton gait tracking: a post-stroke user, an H2-like exo, one gait cycle per episode."""
+
+    def __init__(
+        self,
+        config: EnvConfig = EnvConfig(),
+        *,
+        model: ExoModel | None = None,
+        desired: gait.PatternSet | None = None,
+        baseline: gait.PatternSet | None = None,
+    ):
+        self.config = config
+        self.model = model if model is not None else build_model(config.model)
+        self.desired_set = desired if desired is not None else gait.load_set(config.desired_set)
+        self.baseline_set = baseline if baseline is not None else gait.load_set(config.baseline_set)
+        if len(self.desired_set) == 0 or len(self.baseline_set) == 0:
+            raise ValueError(f"empty pattern set: desired {config.desired_set!r} or baseline {config.baseline_set!r}")
+        self.desired = gait.GaitTable.from_set(self.desired_set)
+        self.baseline = gait.GaitTable.from_set(self.baseline_set)
+        self.mjx_model = mjx.put_model(self.model.mj_model)
+        self._data0 = mjx.make_data(self.model.mj_model)
+        self.control_dt = float(self.model.cfg.control_dt)
+        self.n_substeps = int(self.model.n_substeps)
+        # Control steps per episode, per desired pattern.
+        self.episode_lengths = np.rint(np.asarray(self.desired_set.stride_time_s) / self.control_dt).astype(np.int32)
+        if (self.episode_lengths < 2).any():
+            raise ValueError(f"stride times {self.desired_set.stride_time_s} are too short for control_dt {self.control_dt}")
+
+        m = self.model
+        aff, oth = config.affected_side, config.other_side
+        self._sides = config.actuated_sides
+        self._q_aff = jnp.asarray(m.qpos_joint[aff])
+        self._v_aff = jnp.asarray(m.qvel_joint[aff])
+        self._q_oth = jnp.asarray(m.qpos_joint[oth])
+        self._v_oth = jnp.asarray(m.qvel_joint[oth])
+        self._user_aff = jnp.asarray(m.user_actuator[aff])
+        self._user_oth = jnp.asarray(m.user_actuator[oth])
+        self._exo_act = jnp.asarray(np.concatenate([m.exo_actuator[s] for s in self._sides]))
+        self._weights = RewardWeights(
+            w_tracking=config.w_tracking,
+            w_band=config.w_band,
+            joint_weights=tuple(config.joint_weights) * len(self._sides),
+            band=float(np.deg2rad(config.band_deg)),
+        )
+        self._layout = observation_layout(config)
+        self._foot_aff = 0 if aff == "r" else 1
+        self._harness = config.model.pelvis == "harness"
+        if self._harness:
+            self._pelvis_z = int(m.pelvis_qpos[1])
+            geoms = np.concatenate([m.foot_geoms["r"], m.foot_geoms["l"]])
+            self._foot_geoms = jnp.asarray(geoms)
+            self._foot_radius = jnp.asarray(m.mj_model.geom_size[geoms, 0])
+
+    # ----------------------------------------------------------------- interface
+    @property
+    def observation_size(self) -> int:
+        """Length of the flat observation vector (see `observation_layout`)."""
+        return len(self._layout)
+
+    @property
+    def action_size(self) -> int:
+        """3 (affected leg) or 6 (both legs) exo torques in [-1, 1]."""
+        return 3 * len(self._sides)
+
+    @property
+    def backend(self) -> str:
+        """Physics backend name (brax interface)."""
+        return "mjx"
+
+    @property
+    def dt(self) -> float:
+        """Control period in seconds."""
+        return self.control_dt
+
+    @property
+    def observation_layout(self) -> list[dict[str, str]]:
+        """Name and unit of every observation element, for the export manifest."""
+        return list(self._layout)
+
+    def max_episode_length(self) -> int:
+        """The longest episode (control steps) over the desired set."""
+        return int(self.episode_lengths.max())
+
+    # ----------------------------------------------------------------- episodes
+    def sample_spec(self, rng: jax.Array) -> EpisodeSpec:
+        """Draw an episode: desired pattern and scale, baseline and scale, user strength."""
+        c = self.config
+        k = jax.random.split(rng, 7)
+        u = lambda key, lohi: jax.random.uniform(key, (), minval=lohi[0], maxval=lohi[1])
+        return EpisodeSpec(
+            desired_index=jax.random.randint(k[0], (), 0, len(self.desired_set)),
+            desired_scale=u(k[1], c.scale_range),
+            baseline_index=jax.random.randint(k[2], (), 0, len(self.baseline_set)),
+            baseline_scale=u(k[3], c.baseline_scale_range),
+            kp=u(k[4], c.user.kp_range),
+            kd=u(k[5], c.user.kd_range),
+            user_torque_limit=u(k[6], c.user.torque_limit_range),
+        )
+
+    def reset(self, rng: jax.Array) -> State:
+        """Start an episode drawn from the training distribution."""
+        k_spec, k_init = jax.random.split(rng)
+        return self.reset_to(self.sample_spec(k_spec), k_init)
+
+    def reset_to(self, spec: EpisodeSpec, rng: jax.Array) -> State:
+        """Start the episode `spec` near the desired pattern's first frame (small noise)."""
+        c = self.config
+        k_q, k_v, k_next = jax.random.split(rng, 3)
+        stride = self.desired.stride_time[spec.desired_index]
+        length = jnp.asarray(self.episode_lengths)[spec.desired_index]
+        goal_aff, goal_oth, vel_aff, vel_oth = self._goals(spec, jnp.zeros(()))
+        noise_q = jnp.deg2rad(c.reset_noise_deg) * jax.random.uniform(k_q, (6,), minval=-1.0, maxval=1.0)
+        noise_v = c.reset_vel_noise * jax.random.uniform(k_v, (6,), minval=-1.0, maxval=1.0)
+        d = self._data0
+        qpos = d.qpos.at[self._q_aff].set(goal_aff + noise_q[:3]).at[self._q_oth].set(goal_oth + noise_q[3:])
+        qvel = d.qvel.at[self._v_aff].set(vel_aff + noise_v[:3]).at[self._v_oth].set(vel_oth + noise_v[3:])
+        d = d.replace(qpos=qpos, qvel=qvel)
+        if self._harness:
+            d = self._stand_on_floor(d)
+        info = {
+            "rng": k_next,
+            "spec": spec,
+            "step": jnp.zeros((), jnp.int32),
+            "episode_length": length,
+            "stride_time": stride,
+            "truncation": jnp.zeros(()),
+            "qacc": jnp.zeros((self.action_size,)),
+            "perturb_torque": jnp.zeros((3,)),
+            "perturb_left": jnp.zeros((3,), jnp.int32),
+        }
+        obs = self._observe(d, spec, info, jnp.zeros(()))
+        zero = jnp.zeros(())
+        metrics = self._zero_metrics()
+        return State(pipeline_state=d, obs=obs, reward=zero, done=zero, metrics=metrics, info=info)
+
+    def _stand_on_floor(self, d: mjx.Data) -> mjx.Data:
+        """Move the pelvis vertically so the lowest foot sphere just touches the floor."""
+        kin = mjx.kinematics(self.mjx_model, d)
+        bottom = jnp.min(kin.geom_xpos[self._foot_geoms, 2] - self._foot_radius)
+        return d.replace(qpos=d.qpos.at[self._pelvis_z].add(-bottom))
+
+    # ----------------------------------------------------------------- dynamics
+    def step(self, state: State, action: jax.Array) -> State:
+        """One control step: exo torques held for `n_substeps` physics steps, user PD inside."""
+        c = self.config
+        info = state.info
+        spec: EpisodeSpec = info["spec"]
+        d0 = state.pipeline_state
+        k = info["step"]
+        phase_now = k * self.control_dt / info["stride_time"]
+        # The user's targets for this control step (their intent, read at the current phase).
+        tgt_b, tgt_h, vtgt_b, vtgt_h = self._user_targets(spec, phase_now)
+        rng, k_pert = jax.random.split(info["rng"])
+        pert_torque, pert_left = self._perturbation(k_pert, info["perturb_torque"], info["perturb_left"])
+
+        exo = jnp.clip(action, -1.0, 1.0) * c.torque_limit
+        ctrl0 = d0.ctrl.at[self._exo_act].set(exo)
+
+        def substep(_, d):
+            q_a, v_a = d.qpos[self._q_aff], d.qvel[self._v_aff]
+            q_o, v_o = d.qpos[self._q_oth], d.qvel[self._v_oth]
+            lim = spec.user_torque_limit
+            u_a = jnp.clip(spec.kp * (tgt_b - q_a) + spec.kd * (vtgt_b - v_a), -lim, lim)
+            u_a = u_a + pert_torque + self._spasticity(v_a)
+            u_o = jnp.clip(spec.kp * (tgt_h - q_o) + spec.kd * (vtgt_h - v_o), -lim, lim)
+            ctrl = ctrl0.at[self._user_aff].set(u_a).at[self._user_oth].set(u_o)
+            return mjx.step(self.mjx_model, d.replace(ctrl=ctrl))
+
+        d = jax.lax.fori_loop(0, self.n_substeps, substep, d0)
+
+        finite = jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel))
+        k1 = k + 1
+        phase = k1 * self.control_dt / info["stride_time"]
+        v_tracked_before = self._tracked(d0.qvel, velocity=True)
+        qacc = (self._tracked(d.qvel, velocity=True) - v_tracked_before) / self.control_dt
+        new_info = dict(info, rng=rng, step=k1, qacc=jnp.where(finite, qacc, 0.0),
+                        perturb_torque=pert_torque, perturb_left=pert_left)
+        # After a blow-up, keep the last good physics state so nothing downstream sees NaN.
+        d = jax.tree_util.tree_map(lambda new, old: jnp.where(finite, new, old), d, d0)
+
+        q = self._tracked(d.qpos, velocity=False)
+        goal, _ = self._tracked_goal(spec, phase)
+        pmin, pmax = self._tracked_extremes(spec)
+        reward, parts = tracking_reward(q, goal, pmin, pmax, self._weights)
+        remaining = (info["episode_length"] - k).astype(reward.dtype)
+        fail_reward = -c.w_tracking * c.failure_error_rad * self.action_size * remaining
+        reward = jnp.where(finite, reward, fail_reward)
+        parts = {n: jnp.where(finite, v, 0.0) for n, v in parts.items()}
+
+        truncation = (finite & (k1 >= info["episode_length"])).astype(reward.dtype)
+        done = jnp.where(finite, truncation, jnp.ones_like(truncation))
+        new_info["truncation"] = truncation
+        obs = self._observe(d, spec, new_info, phase)
+
+        err_deg = jnp.rad2deg(jnp.abs(goal - q))
+        exo_applied = d.actuator_force[self._exo_act]
+        user_applied = d.actuator_force[self._user_aff]
+        grf = foot_vertical_force(self.model, d)[self._foot_aff]
+        metrics = {f"abs_err_{n}_deg": err_deg[i] for i, n in enumerate(self._tracked_names)}
+        metrics.update({f"exo_torque_{n}": exo_applied[i] for i, n in enumerate(self._tracked_names)})
+        metrics.update({f"user_torque_{j}": user_applied[i] for i, j in enumerate(JOINTS)})
+        metrics.update(parts)
+        metrics["grf_z"] = grf
+        metrics["foot_contact"] = (grf > c.contact_threshold).astype(reward.dtype)
+        metrics["failure"] = 1.0 - finite.astype(reward.dtype)
+        metrics = {n: jnp.where(finite, v, 0.0) if n != "failure" else v for n, v in metrics.items()}
+        return state.replace(pipeline_state=d, obs=obs, reward=reward, done=done, metrics=metrics, info=new_info)
+
+    # ----------------------------------------------------------------- pieces
+    @property
+    def _tracked_names(self) -> list[str]:
+        """hip, knee, ankle of the affected leg; `<joint>_other` for the healthy leg in `both`."""
+        names = list(JOINTS)
+        if len(self._sides) == 2:
+            names += [f"{j}_other" for j in JOINTS]
+        return names
+
+    def _zero_metrics(self) -> dict[str, jax.Array]:
+        z = jnp.zeros(())
+        names = [f"abs_err_{n}_deg" for n in self._tracked_names]
+        names += [f"exo_torque_{n}" for n in self._tracked_names]
+        names += [f"user_torque_{j}" for j in JOINTS]
+        names += ["reward_tracking", "reward_band", "grf_z", "foot_contact", "failure"]
+        return {n: z for n in names}
+
+    def _goals(self, spec: EpisodeSpec, phase: jax.Array):
+        """Desired angle / velocity of the affected leg and healthy-leg target at `phase`."""
+        q_d, v_d = gait.lookup(self.desired, spec.desired_index, phase)
+        q_h, v_h = gait.lookup(self.desired, spec.desired_index, phase + 0.5)
+        s = spec.desired_scale
+        sh = s if self.config.user.healthy_leg_scaled else 1.0
+        return gait.scale(q_d, s), gait.scale(q_h, sh), gait.scale(v_d, s), gait.scale(v_h, sh)
+
+    def _user_targets(self, spec: EpisodeSpec, phase: jax.Array):
+        """The user's own targets: scaled baseline (affected leg), healthy pattern (other leg)."""
+        q_b, v_b = gait.lookup(self.baseline, spec.baseline_index, phase)
+        # The baseline is replayed at the desired pattern's cadence, so its velocity is
+        # rescaled from the baseline's own stride time to the desired one.
+        ratio = self.baseline.stride_time[spec.baseline_index] / self.desired.stride_time[spec.desired_index]
+        _, q_h, _, v_h = self._goals(spec, phase)
+        return gait.scale(q_b, spec.baseline_scale), q_h, gait.scale(v_b, spec.baseline_scale) * ratio, v_h
+
+    def _tracked(self, x: jax.Array, *, velocity: bool) -> jax.Array:
+        """Angles (or velocities) of the tracked joints, affected leg first."""
+        a = x[self._v_aff if velocity else self._q_aff]
+        if len(self._sides) == 1:
+            return a
+        return jnp.concatenate([a, x[self._v_oth if velocity else self._q_oth]])
+
+    def _tracked_goal(self, spec: EpisodeSpec, phase: jax.Array):
+        """Desired angles and velocities of the tracked joints at `phase`."""
+        q_d, v_d = gait.lookup(self.desired, spec.desired_index, phase)
+        q_d, v_d = gait.scale(q_d, spec.desired_scale), gait.scale(v_d, spec.desired_scale)
+        if len(self._sides) == 1:
+            return q_d, v_d
+        q_o, v_o = gait.lookup(self.desired, spec.desired_index, phase + 0.5)
+        q_o, v_o = gait.scale(q_o, spec.desired_scale), gait.scale(v_o, spec.desired_scale)
+        return jnp.concatenate([q_d, q_o]), jnp.concatenate([v_d, v_o])
+
+    def _tracked_extremes(self, spec: EpisodeSpec):
+        """Min and max of the scaled desired pattern over its cycle, per tracked joint."""
+        s = spec.desired_scale
+        lo = self.desired.q_min[spec.desired_index] * s
+        hi = self.desired.q_max[spec.desired_index] * s
+        n = len(self._sides)
+        return jnp.tile(lo, n), jnp.tile(hi, n)
+
+    def _observe(self, d: mjx.Data, spec: EpisodeSpec, info: dict, phase: jax.Array) -> jax.Array:
+        """The flat observation of `observation_layout`, finite by construction."""
+        c = self.config
+        q = self._tracked(d.qpos, velocity=False)
+        v = self._tracked(d.qvel, velocity=True)
+        goal, _ = self._tracked_goal(spec, phase)
+        torque = d.actuator_force[self._exo_act] / c.torque_limit
+        per_joint = jnp.stack([torque, v, q, v, info["qacc"], goal - q, goal], axis=-1)
+        parts = [per_joint.reshape(-1)]
+        if c.obs.phase:
+            ang = 2.0 * jnp.pi * phase
+            parts.append(jnp.stack([jnp.sin(ang), jnp.cos(ang)]))
+        for ahead in c.obs.preview_steps:
+            p = phase + ahead * self.control_dt / info["stride_time"]
+            parts.append(self._tracked_goal(spec, p)[0])
+        if c.obs.other_leg and len(self._sides) == 1:
+            parts.append(jnp.stack([d.qpos[self._q_oth], d.qvel[self._v_oth]], axis=-1).reshape(-1))
+        obs = jnp.concatenate(parts)
+        return jnp.where(jnp.isfinite(obs), obs, 0.0)
+
+    def _perturbation(self, rng: jax.Array, torque: jax.Array, left: jax.Array):
+        """Random torque pulses on the affected leg (off when perturbation_torque is 0)."""
+        u = self.config.user
+        if u.perturbation_torque == 0.0:
+            return torque, left
+        k_start, k_size = jax.random.split(rng)
+        start = jax.random.uniform(k_start, (3,)) < u.perturbation_rate * self.control_dt
+        size = jax.random.uniform(k_size, (3,), minval=-1.0, maxval=1.0) * u.perturbation_torque
+        n = max(1, int(round(u.perturbation_duration / self.control_dt)))
+        new = start & (left <= 0)
+        left = jnp.where(new, n, jnp.maximum(left - 1, 0))
+        torque = jnp.where(new, size, jnp.where(left > 0, torque, 0.0))
+        return torque, left
+
+    def _spasticity(self, v: jax.Array) -> jax.Array:
+        """Velocity-dependent resistance beyond a threshold speed (off when the gain is 0)."""
+        u = self.config.user
+        if u.spasticity_gain == 0.0:
+            return jnp.zeros_like(v)
+        excess = jnp.maximum(jnp.abs(v) - u.spasticity_threshold, 0.0)
+        return -u.spasticity_gain * jnp.sign(v) * excess

@@ -1,0 +1,117 @@
+"""Configuration of the exoskeleton gait environment (frozen, validated at construction)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Literal
+
+from exojax.sim.model import ModelConfig
+
+Side = Literal["r", "l"]
+
+
+def _range(name: str, value: tuple[float, float], lo: float, hi: float, *, open_lo: bool = False) -> None:
+    a, b = value
+    if not (math.isfinite(a) and math.isfinite(b)) or a > b:
+        raise ValueError(f"{name} = {value}: need two finite numbers, low <= high")
+    if (a <= lo if open_lo else a < lo) or b > hi:
+        left = "(" if open_lo else "["
+        raise ValueError(f"{name} = {value}: must lie in {left}{lo}, {hi}]")
+
+
+@dataclasses.dataclass(frozen=True)
+class UserConfig:
+    """The simulated user: PD toward their own pattern, gains drawn per episode.
+
+    Affected leg: PD toward the scaled post-stroke baseline; other leg: PD toward the desired
+    pattern half a cycle later (the healthy side). Gains and torque limit are uniform draws:
+    users differ in strength. Options beyond the paper, off by default: torque
+    perturbations (random pulses) and spasticity (resistance growing with joint speed).
+    """
+
+    kp_range: tuple[float, float] = (100.0, 300.0)  # N m / rad
+    kd_range: tuple[float, float] = (5.0, 15.0)  # N m s / rad
+    torque_limit_range: tuple[float, float] = (40.0, 100.0)  # N m, per joint
+    healthy_leg_scaled: bool = False  # healthy side follows the scaled (True) or plain desired
+    perturbation_torque: float = 0.0  # N m peak of a random pulse; 0 = off
+    perturbation_rate: float = 1.0  # expected pulses per second per joint
+    perturbation_duration: float = 0.1  # s
+    spasticity_gain: float = 0.0  # N m s / rad beyond the threshold speed; 0 = off
+    spasticity_threshold: float = 1.0  # rad/s
+
+    def __post_init__(self) -> None:
+        _range("user.kp_range", self.kp_range, 0.0, 1e5)
+        _range("user.kd_range", self.kd_range, 0.0, 1e4)
+        _range("user.torque_limit_range", self.torque_limit_range, 0.0, 1e4, open_lo=True)
+        for name in ("perturbation_torque", "perturbation_rate", "spasticity_gain", "spasticity_threshold"):
+            if not getattr(self, name) >= 0.0:
+                raise ValueError(f"user.{name} = {getattr(self, name)}: must be >= 0")
+        if not self.perturbation_duration > 0.0:
+            raise ValueError(f"user.perturbation_duration = {self.perturbation_duration}: must be > 0")
+
+
+@dataclasses.dataclass(frozen=True)
+class ObsConfig:
+    """Observation layout. `paper` = per actuated joint: exo torque and velocity, angle,
+    velocity, acceleration, error, goal. The extras are beyond the paper and off by default."""
+
+    phase: bool = False  # sin, cos of the gait phase
+    preview_steps: tuple[int, ...] = ()  # goals this many control steps ahead
+    other_leg: bool = False  # angle and velocity of the unactuated leg's joints
+
+    def __post_init__(self) -> None:
+        if any(k <= 0 for k in self.preview_steps):
+            raise ValueError(f"obs.preview_steps = {self.preview_steps}: steps ahead must be >= 1")
+
+
+@dataclasses.dataclass(frozen=True)
+class EnvConfig:
+    """Everything that defines an exoskeleton gait training distribution."""
+
+    desired_set: str = "desired"  # set name under datasets/ or a folder path
+    baseline_set: str = "baseline"
+    scale_range: tuple[float, float] = (0.5, 1.2)
+    baseline_scale_range: tuple[float, float] = (0.5, 1.2)
+    actuated: Literal["affected", "both"] = "affected"
+    affected_side: Side = "r"
+    torque_limit: float = 220.0  # N m, exo actuators
+    reset_noise_deg: float = 1.0  # uniform +- on each joint angle at reset
+    reset_vel_noise: float = 0.05  # rad/s, uniform +-
+    w_tracking: float = 5.0
+    w_band: float = 1.0
+    joint_weights: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    band_deg: float = 20.0
+    # A physics blow-up ends the episode as a failure. Its reward is the tracking term of a
+    # 1 rad error on every tracked joint for each remaining step, so ending early never pays.
+    failure_error_rad: float = 1.0
+    contact_threshold: float = 20.0  # N of vertical force that counts as foot contact
+    obs: ObsConfig = ObsConfig()
+    user: UserConfig = UserConfig()
+    model: ModelConfig = ModelConfig()
+
+    def __post_init__(self) -> None:
+        _range("env.scale_range", self.scale_range, 0.0, 2.0, open_lo=True)
+        _range("env.baseline_scale_range", self.baseline_scale_range, 0.0, 2.0, open_lo=True)
+        if self.actuated not in ("affected", "both"):
+            raise ValueError(f"env.actuated = {self.actuated!r}: must be 'affected' or 'both'")
+        if self.affected_side not in ("r", "l"):
+            raise ValueError(f"env.affected_side = {self.affected_side!r}: must be 'r' or 'l'")
+        if not (self.torque_limit > 0.0 and math.isfinite(self.torque_limit)):
+            raise ValueError(f"env.torque_limit = {self.torque_limit}: must be a positive number of N m")
+        for name in ("reset_noise_deg", "reset_vel_noise", "w_tracking", "w_band", "band_deg",
+                     "failure_error_rad", "contact_threshold"):
+            if not getattr(self, name) >= 0.0:
+                raise ValueError(f"env.{name} = {getattr(self, name)}: must be >= 0")
+        if any(w < 0 for w in self.joint_weights):
+            raise ValueError(f"env.joint_weights = {self.joint_weights}: must be >= 0")
+
+    @property
+    def other_side(self) -> Side:
+        """The healthy side."""
+        return "l" if self.affected_side == "r" else "r"
+
+    @property
+    def actuated_sides(self) -> tuple[Side, ...]:
+        """Sides whose exo joints the policy drives, affected first."""
+        return (self.affected_side,) if self.actuated == "affected" else (self.affected_side, self.other_side)

@@ -1,0 +1,51 @@
+"""The observation layout, in one place: the env builds it, the export manifest copies it.
+
+Layout `paper` (Rose et al. 2021): for each actuated joint, in the order of
+`EnvConfig.actuated_sides` x (hip, knee, ankle), seven values:
+
+| feature | unit |
+|---|---|
+| exo_torque | applied exo actuator torque / torque limit (dimensionless, in [-1, 1]) |
+| exo_velocity | rad/s (the exo joint turns with the human joint) |
+| angle | rad (hip flexion +, knee flexion +, ankle dorsiflexion +) |
+| velocity | rad/s |
+| acceleration | rad/s^2 (finite difference over the control step) |
+| error | rad, desired - actual |
+| goal | rad, desired angle now |
+
+Options beyond the paper, appended in this order: gait phase (sin, cos); for each preview
+step k, the goal k control steps ahead of every actuated joint (rad); the unactuated leg's
+angle and velocity per joint (rad, rad/s).
+"""
+
+from __future__ import annotations
+
+from exojax.sim.env_config import EnvConfig
+
+JOINTS = ("hip", "knee", "ankle")
+PER_JOINT = (
+    ("exo_torque", "fraction of torque limit"),
+    ("exo_velocity", "rad/s"),
+    ("angle", "rad"),
+    ("velocity", "rad/s"),
+    ("acceleration", "rad/s^2"),
+    ("error", "rad"),
+    ("goal", "rad"),
+)
+
+
+def observation_layout(cfg: EnvConfig) -> list[dict[str, str]]:
+    """One entry per observation element: {"name": "hip_r.angle", "unit": "rad"}."""
+    out = []
+    tracked = [f"{j}_{s}" for s in cfg.actuated_sides for j in JOINTS]
+    for joint in tracked:
+        out += [{"name": f"{joint}.{feat}", "unit": unit} for feat, unit in PER_JOINT]
+    if cfg.obs.phase:
+        out += [{"name": "phase.sin", "unit": "1"}, {"name": "phase.cos", "unit": "1"}]
+    for k in cfg.obs.preview_steps:
+        out += [{"name": f"{joint}.goal_plus_{k}", "unit": "rad"} for joint in tracked]
+    if cfg.obs.other_leg and cfg.actuated == "affected":
+        for j in JOINTS:
+            out += [{"name": f"{j}_{cfg.other_side}.angle", "unit": "rad"},
+                    {"name": f"{j}_{cfg.other_side}.velocity", "unit": "rad/s"}]
+    return out
