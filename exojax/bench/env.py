@@ -1,0 +1,141 @@
+"""Env benchmark: control steps/s of the full exo gait env next to the bare physics rate.
+
+The env step = `n_substeps` physics steps plus everything around them: pattern lookups,
+the user's PD law per substep, observation, reward, metrics and auto-reset (a fresh
+`reset` computed for every env every step, kept where an episode ended). The bare rate is
+the physics benchmark's MJX steps/s divided by `n_substeps` (the same physics per control
+step, nothing else), so `env / bare` is the env's own overhead. Both split the batch over
+the host devices with pmap; each measurement runs in its own subprocess under a timeout.
+
+Run: `exojax bench env [--quick]` or `python -m exojax.bench.env`.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+
+from exojax.bench.physics import _fmt, _mjx_subprocess
+
+BATCHES = (1, 16, 64, 256, 1024)
+QUICK_BATCHES = (1, 64, 256)
+
+
+def measure_env(batch: int, nsteps: int, repeats: int = 2) -> dict:
+    """Env control steps/s (random actions, auto-reset on) for `batch` envs, compile apart."""
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    from exojax.sim.env import ExoGaitEnv
+    from exojax.sim.env_config import EnvConfig
+    from exojax.sim.wrappers import AutoResetWrapper
+
+    env = AutoResetWrapper(ExoGaitEnv(EnvConfig()))
+    devices = jax.local_devices()
+    ndev = len(devices) if batch % len(devices) == 0 and batch >= len(devices) else 1
+    per = batch // ndev
+    keys = jax.random.split(jax.random.PRNGKey(0), batch).reshape(ndev, per, -1)
+
+    def rollout(state, key):
+        def body(carry, _):
+            s, k = carry
+            k, ka = jax.random.split(k)
+            a = jax.random.uniform(ka, (per, env.action_size), minval=-1.0, maxval=1.0)
+            return (jax.vmap(env.step)(s, a), k), None
+        return jax.lax.scan(body, (state, key), None, length=nsteps)[0]
+
+    reset = jax.pmap(jax.vmap(env.reset), devices=devices[:ndev])
+    fn = jax.pmap(rollout, devices=devices[:ndev])
+    state = reset(keys)
+    key = jax.random.split(jax.random.PRNGKey(1), ndev)
+    t0 = time.perf_counter()
+    state, key = fn(state, key)
+    jax.block_until_ready(state.obs)
+    first = time.perf_counter() - t0
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        state, key = fn(state, key)
+        jax.block_until_ready(state.obs)
+        best = min(best, time.perf_counter() - t0)
+    return {
+        "batch": batch,
+        "devices": ndev,
+        "steps_per_s": batch * nsteps / best,
+        "compile_s": max(first - best, 0.0),
+        "finite": bool(np.isfinite(np.asarray(state.obs)).all()),
+        "n_substeps": env.unwrapped.n_substeps,
+        "error": "",
+    }
+
+
+def _env_subprocess(batch: int, nsteps: int, timeout: float) -> dict:
+    env = dict(os.environ)
+    env.setdefault("EXOJAX_HOST_DEVICES", str(os.cpu_count() or 1))
+    code = (
+        "import json, sys\n"
+        "from exojax.devices import configure_host_devices\n"
+        "configure_host_devices()\n"
+        "from exojax.bench.env import measure_env\n"
+        "a = json.loads(sys.argv[1])\n"
+        "print('RESULT', json.dumps(measure_env(a['batch'], a['nsteps'])))\n"
+    )
+    arg = json.dumps({"batch": batch, "nsteps": nsteps})
+    failed = {"batch": batch, "devices": 0, "steps_per_s": float("nan"), "compile_s": float("nan"),
+              "finite": False, "n_substeps": 0}
+    try:
+        out = subprocess.run([sys.executable, "-c", code, arg], capture_output=True, text=True,
+                             timeout=timeout, env=env)
+    except subprocess.TimeoutExpired:
+        return {**failed, "error": f"timed out after {timeout:.0f} s"}
+    for line in out.stdout.splitlines():
+        if line.startswith("RESULT "):
+            return json.loads(line[7:])
+    tail = (out.stderr or out.stdout).strip().splitlines()[-1:] or ["no output"]
+    return {**failed, "error": tail[0][:120]}
+
+
+def run(quick: bool = False, timeout: float = 240.0, log=print) -> str:
+    """Measure and return the Markdown report (also logged row by row)."""
+    nsteps = 25 if quick else 100
+    lines = [
+        "## Env: full exo gait env vs bare physics (control steps/s)",
+        "",
+        f"{nsteps} control steps per call, random actions in [-1, 1], auto-reset on; bare = MJX "
+        "physics steps/s / n_substeps on the same model. Batch split over the host devices (pmap).",
+        "",
+        "| batch | env steps/s | env compile s | bare physics control-steps/s | env / bare | devices |",
+        "|---|---|---|---|---|---|",
+    ]
+    log("\n".join(lines))
+    for batch in QUICK_BATCHES if quick else BATCHES:
+        e = _env_subprocess(batch, nsteps, timeout)
+        sub = e["n_substeps"] or 2
+        p = _mjx_subprocess({}, batch, nsteps * sub, timeout)
+        bare = p.steps_per_s / sub
+        note = f" ({e['error']})" if e["error"] else ("" if e["finite"] else " (non-finite!)")
+        row = (f"| {batch} | {_fmt(e['steps_per_s'])}{note} | {e['compile_s']:.1f} | {_fmt(bare)} | "
+               f"{e['steps_per_s'] / bare:.2f} | {e['devices']} |")
+        lines.append(row)
+        log(row)
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """`python -m exojax.bench.env [--quick]`."""
+    import argparse
+
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--quick", action="store_true")
+    p.add_argument("--timeout", type=float, default=240.0)
+    a = p.parse_args(argv)
+    run(quick=a.quick, timeout=a.timeout)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
