@@ -1,0 +1,115 @@
+"""Policy export of a run: params from a train state or a checkpoint -> `policy/` (actor.npz + manifest.json).
+
+The manifest carries what a user of the policy needs besides the network: the observation
+layout, action names (exo_<joint>_<side>), the torque limit (action +1 = +limit N m), the
+env config, and which checkpoint / experiment it came from. Nothing time-dependent goes in,
+so exporting the same checkpoint twice gives identical files (`same_export` can tell a stale
+or foreign export from an up-to-date one).
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from exojax.config import to_dict
+from exojax.experiment import ExperimentConfig, action_names
+
+
+def manifest_extra(cfg: ExperimentConfig, env: Any, *, step: int, env_steps: int) -> dict[str, Any]:
+    """The env-side manifest fields of a run's policy (contract: observation_layout, action_names, ...)."""
+    return {
+        "observation_layout": list(env.observation_layout),
+        "action_names": action_names(cfg.env),
+        "torque_limit_nm": float(cfg.env.torque_limit),
+        "control_dt_s": float(env.dt),
+        "env": to_dict(cfg.env),
+        "experiment": {"name": cfg.name, "seed": cfg.seed, "config_version": cfg.config_version,
+                       "exojax_version": cfg.exojax_version},
+        "checkpoint": {"iteration": int(step), "env_steps": int(env_steps)},
+    }
+
+
+def export_params(params: Any, cfg: ExperimentConfig, env: Any, folder: str | Path, *, step: int,
+                  env_steps: int) -> Path:
+    """Write one member's unreplicated `ddpg.Params` as a policy folder."""
+    from exojax.agents import ddpg
+
+    return ddpg.export_policy(params, cfg.agent, folder,
+                              manifest_extra=manifest_extra(cfg, env, step=step, env_steps=env_steps),
+                              action_scale=float(cfg.env.torque_limit), action_names=action_names(cfg.env),
+                              action_unit="N m")
+
+
+def same_export(a: str | Path, b: str | Path) -> bool:
+    """True when two policy folders hold the same manifest and bitwise the same arrays."""
+    a, b = Path(a), Path(b)
+    try:
+        if json.loads((a / "manifest.json").read_text()) != json.loads((b / "manifest.json").read_text()):
+            return False
+        with np.load(a / "actor.npz", allow_pickle=False) as x, np.load(b / "actor.npz", allow_pickle=False) as y:
+            if sorted(x.files) != sorted(y.files):
+                return False
+            return all(x[k].dtype == y[k].dtype and np.array_equal(x[k], y[k]) for k in x.files)
+    except (OSError, ValueError):
+        return False
+
+
+def export_safely(params: Any, cfg: ExperimentConfig, env: Any, folder: str | Path, *, step: int, env_steps: int,
+                  force: bool = False) -> tuple[Path, str]:
+    """Export to `folder` without silently replacing a different export there.
+
+    Returns (folder, what): "written" (new), "unchanged" (identical export already there) or
+    "replaced" (differed, force=True). A differing export without force raises FileExistsError.
+    """
+    folder = Path(folder)
+    if not folder.exists() or (folder.is_dir() and not any(folder.iterdir())):
+        export_params(params, cfg, env, folder, step=step, env_steps=env_steps)
+        return folder, "written"
+    if not folder.is_dir():
+        raise FileExistsError(f"{folder} exists and is not a folder")
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=".policy-", dir=folder.parent))
+    try:
+        export_params(params, cfg, env, tmp, step=step, env_steps=env_steps)
+        if same_export(tmp, folder):
+            return folder, "unchanged"
+        if not force:
+            raise FileExistsError(f"{folder} already holds a different policy export (other checkpoint, config or "
+                                  "files); refusing to overwrite it: pass --force to replace it, or --out "
+                                  "another folder")
+        old = folder.with_name(folder.name + ".old")
+        shutil.rmtree(old, ignore_errors=True)
+        folder.replace(old)
+        tmp.replace(folder)
+        shutil.rmtree(old, ignore_errors=True)
+        return folder, "replaced"
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def restore_params(cfg: ExperimentConfig, env: Any, checkpoint_dir: str | Path) -> tuple[Any, int, int]:
+    """(params of device 0 as numpy, iteration, env_steps) of the latest checkpoint, without compiling.
+
+    The restore template is the *shape* of `ddpg.init` (jax.eval_shape: no env program is
+    compiled or run), so exporting costs seconds, not an MJX compile.
+    """
+    import jax
+
+    from exojax.agents import ddpg
+    from exojax.pipeline import checkpoints
+
+    checkpoint_dir = Path(checkpoint_dir)
+    if ddpg.latest_step(checkpoint_dir) is None:
+        raise FileNotFoundError(f"no checkpoint in {checkpoint_dir} (was the run trained past its first "
+                                "checkpoint?)")
+    template = jax.eval_shape(lambda: ddpg.init(env, cfg.agent, cfg.seed))
+    state, _ = checkpoints.restore(checkpoint_dir, template)
+    iteration = int(np.asarray(state.iteration).reshape(-1)[0])
+    env_steps = int(np.asarray(state.env_steps).reshape(-1)[0])
+    return ddpg.unreplicate(state.params), iteration, env_steps

@@ -1,0 +1,65 @@
+"""`exojax train`: train an experiment into a run folder, or resume an interrupted run."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+HELP = "train DDPG on an experiment config into a run folder (or --resume an interrupted run)"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """--config FILE [--set k=v ...] [--seed N] [--out DIR] | --resume DIR."""
+    src = parser.add_mutually_exclusive_group(required=True)
+    src.add_argument("--config", type=Path, help="experiment TOML (e.g. experiments/quick.toml)")
+    src.add_argument("--resume", type=Path, metavar="DIR", help="continue the run in DIR from its newest checkpoint")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a config value, e.g. --set agent.actor_lr=3e-4 (repeatable)")
+    parser.add_argument("--seed", type=int, default=None, help="the run's seed (overrides `seed` in the file)")
+    parser.add_argument("--out", type=Path, default=None,
+                        help="run folder (default runs/<name>-seed<N>-<timestamp>); must be new, empty, or hold "
+                             "this same run (then it is continued)")
+    parser.add_argument("--progress", choices=["auto", "bar", "lines", "none"], default=None,
+                        help="progress display (default: train.progress of the config)")
+    parser.add_argument("--stop-after", type=int, default=None, metavar="CHUNKS",
+                        help="end this session after CHUNKS chunks (checkpointed; continue with --resume), "
+                             "e.g. to fit a batch-queue time limit")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Create or reopen the run folder, lock it, train."""
+    from exojax import __version__
+    from exojax.experiment import load_experiment
+    from exojax.pipeline import runs
+    from exojax.pipeline.trainer import enable_compile_cache, run_session
+
+    if args.stop_after is not None and args.stop_after < 1:
+        raise ValueError(f"--stop-after {args.stop_after}: must be >= 1")
+    if args.resume is not None:
+        if args.set or args.seed is not None or args.out is not None:
+            raise ValueError("--resume DIR continues DIR exactly as configured: --set, --seed and --out do not "
+                             "apply (start a new run with --config for other settings)")
+        run_dir = args.resume
+        cfg = runs.read_config(run_dir)
+        runs.check_version(cfg, run_dir / runs.CONFIG, __version__)
+        resume, require = True, True
+    else:
+        overrides = list(args.set) + ([f"seed={args.seed}"] if args.seed is not None else [])
+        cfg = load_experiment(args.config, overrides).replace(exojax_version=__version__)
+        run_dir, resume = runs.claim_run_dir(cfg, args.out)
+        require = False
+        if resume:
+            print(f"exojax train: {run_dir} holds this same run; continuing it", file=sys.stderr)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    enable_compile_cache()
+    argv = sys.argv[1:]
+    with runs.RunLock(run_dir):
+        try:
+            result = run_session(run_dir, cfg, resume=resume, require_checkpoint=require, stop_after=args.stop_after,
+                                 progress=args.progress, argv=argv)
+        except KeyboardInterrupt:
+            return 130
+    print(f"run folder: {result.run_dir}  ({result.env_steps:,d}/{result.total_env_steps:,d} env steps, "
+          f"{'complete' if result.complete else 'stopped'})")
+    return 0
