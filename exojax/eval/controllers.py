@@ -1,0 +1,200 @@
+"""Controllers evaluated on the protocol: zero, joint PD, computed torque, a trained policy.
+
+A controller is pure: `action = controller(obs, state)` (action in [-1, 1] per actuated exo
+joint, times the env's torque limit = N m), jit / vmap-able. It is a `Controller` = a
+function of (params, obs, state) plus its params pytree, so the rollout can vmap over
+per-episode params (the PD gain search runs every grid point in one program).
+
+- `zero`: no exo torque (the user alone, against the passive muscles).
+- `pd`: joint-space PD on what the policy also sees, the observation's error and joint
+  velocity: tau = kp * error - kd * velocity (the D term damps the joint velocity, not
+  the error rate; the observation carries no desired velocity). Gains per joint come
+  from a grid search on the training (desired) patterns, `exojax.eval.tune`.
+- `computed-torque`: model-based with the simulator's own model (the upper bound for a
+  controller with a perfect model of the exo and body, see `computed_torque`).
+- `policy`: the exported actor (DIR/policy) rebuilt as a jnp MLP, the same forward as
+  the numpy loader `exojax.policy`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from mujoco import mjx
+
+from exojax.eval.desired import desired_state
+from exojax.sim.observation import JOINTS
+
+NAMES = ("zero", "pd", "computed-torque", "policy")
+
+# PD gains per joint (hip, knee, ankle): kp in N m / rad, kd in N m s / rad, from the grid
+# search in `exojax.eval.tune` (docs/results/baselines/pd_grid.csv has every grid point).
+PD_KP = (2400.0, 2400.0, 2400.0)
+PD_KD = (10.0, 10.0, 10.0)
+# Computed-torque feedback per joint: qacc_ref = qdd_des + kp e + kd e_dot, kp in 1/s^2,
+# kd in 1/s (critically damped, natural frequency wn: kp = wn^2, kd = 2 wn), from the same
+# search on the training patterns.
+CT_WN = (40.0, 40.0, 40.0)
+CT_LOOKAHEAD = 0.0  # control steps
+
+
+@dataclass(frozen=True)
+class Controller:
+    """A pure controller: `fn(params, obs, state) -> action`, with its params."""
+
+    name: str
+    fn: Callable[[Any, jax.Array, Any], jax.Array]
+    params: Any
+
+    def __call__(self, obs: jax.Array, state: Any) -> jax.Array:
+        """Action in [-1, 1] for one env (vmap for many)."""
+        return self.fn(self.params, obs, state)
+
+
+def _obs_index(env, feature: str) -> jnp.ndarray:
+    """Observation indices of `feature` (e.g. "error") of every actuated joint, in action order."""
+    names = [e["name"] for e in env.observation_layout]
+    sides = env.config.actuated_sides
+    return jnp.asarray([names.index(f"{j}_{s}.{feature}") for s in sides for j in JOINTS])
+
+
+def _per_action(env, values) -> jnp.ndarray:
+    """(hip, knee, ankle) values -> one per actuated exo joint (tiled over sides)."""
+    return jnp.tile(jnp.asarray(values, jnp.float32), len(env.config.actuated_sides))
+
+
+def zero(env) -> Controller:
+    """No exo torque."""
+    n = env.action_size
+    return Controller("zero", lambda params, obs, state: jnp.zeros((n,), obs.dtype), {})
+
+
+def pd(env, kp=PD_KP, kd=PD_KD) -> Controller:
+    """Joint PD on the observation: tau = kp * error - kd * velocity, clipped to the limit."""
+    i_err, i_vel = _obs_index(env, "error"), _obs_index(env, "velocity")
+    limit = float(env.config.torque_limit)
+
+    def fn(params, obs, state):
+        tau = params["kp"] * obs[i_err] - params["kd"] * obs[i_vel]
+        return jnp.clip(tau / limit, -1.0, 1.0)
+
+    return Controller("pd", fn, {"kp": _per_action(env, kp), "kd": _per_action(env, kd)})
+
+
+def computed_torque(env, wn=CT_WN, *, zeta: float = 1.0, lookahead: float = CT_LOOKAHEAD, probe_nm: float = 10.0) -> Controller:
+    """Computed torque: the exo torque that gives the desired joint accelerations, on the simulator's own model.
+
+    Reference: qacc_ref = qdd_des + kp (q_des - q) + kd (qd_des - qd) on the tracked joints
+    (kp = wn^2, kd = 2 zeta wn per joint; desired acceleration from the spline,
+    `exojax.eval.desired`). The torque is found through the model's forward dynamics at the
+    current state: with the exo torque tau applied, the constrained forward dynamics
+    (`mjx.forward`: mass matrix, gravity / Coriolis, joint damping, the passive muscle
+    forces of the unexcited muscles, joint-limit, friction and foot-contact constraint
+    forces) gives qacc(tau) = qacc_0 + A tau on the tracked dofs, exact up to contact and
+    limit switching; A (n x n) comes from one probe of `probe_nm` per tracked dof, so
+    tau = A^-1 (qacc_ref - qacc_0). This solves the same equation as inverse dynamics
+    tau = M qacc + bias - passive - constraint - muscle, but lets the untracked dofs
+    (pelvis, healthy leg) and the contact forces respond to tau as the simulator will.
+    (Plain `mjx.inverse` with the untracked dofs at their last accelerations was unstable
+    here: stiff soft contacts turn any acceleration that is inconsistent with the stance
+    foot into a huge predicted contact force, so the torques chattered at the limit.)
+    The user's own torque (PD toward their baseline, strength unknown) is left out of the
+    model (user commands 0 in the prediction): a disturbance that only the feedback term
+    fights. With a perfect model this is the upper bound of a model-based tracking
+    controller whose only unknown is the user. `lookahead`: desired state taken this many
+    control steps ahead (0 = now).
+    """
+    m = env.mjx_model
+    limit = float(env.config.torque_limit)
+    sides = env.config.actuated_sides
+    q_idx = jnp.asarray(np.concatenate([env.model.qpos_joint[s] for s in sides]))
+    v_idx = jnp.asarray(np.concatenate([env.model.qvel_joint[s] for s in sides]))
+    n = len(v_idx)
+    probes = jnp.concatenate([jnp.zeros((1, n)), probe_nm * jnp.eye(n)])  # (n + 1, n) applied torques
+    dt = float(env.dt)
+    wn_a = _per_action(env, wn)
+    params = {"kp": wn_a**2, "kd": 2.0 * zeta * wn_a, "lookahead": jnp.asarray(lookahead, jnp.float32)}
+
+    def fn(params, obs, state):
+        d = state.pipeline_state
+        spec = state.info["spec"]
+        phase = (state.info["step"] + params["lookahead"]) * dt / state.info["stride_time"]
+        parts = [desired_state(env.desired, spec.desired_index, spec.desired_scale, phase)]
+        if len(sides) == 2:  # the other leg's goal is the same pattern half a cycle later
+            parts.append(desired_state(env.desired, spec.desired_index, spec.desired_scale, phase + 0.5))
+        q_des, qd_des, qdd_des = (jnp.concatenate(x) for x in zip(*parts))
+        q, qd = d.qpos[q_idx], d.qvel[v_idx]
+        a_ref = qdd_des + params["kp"] * (q_des - q) + params["kd"] * (qd_des - qd)
+        # The model's prediction: no exo or user command (muscles stay unexcited), torque probes.
+        d0 = d.replace(ctrl=jnp.zeros_like(d.ctrl))
+
+        def accel(tau):
+            return mjx.forward(m, d0.replace(qfrc_applied=d0.qfrc_applied.at[v_idx].set(tau))).qacc[v_idx]
+
+        acc = jax.vmap(accel)(probes)  # (n + 1, n)
+        a_mat = ((acc[1:] - acc[0]) / probe_nm).T  # d qacc_i / d tau_j
+        tau = jnp.linalg.solve(a_mat, a_ref - acc[0])
+        action = jnp.clip(tau / limit, -1.0, 1.0)
+        return jnp.where(jnp.isfinite(action), action, 0.0)
+
+    return Controller("computed-torque", fn, params)
+
+
+def policy_params(folder: str | Path) -> tuple[dict, dict]:
+    """Actor arrays (jnp) and the manifest of an exported policy folder (DIR/policy)."""
+    from exojax import policy as np_policy
+
+    pol = np_policy.load(folder)
+    params = {
+        "layers": [(jnp.asarray(k, jnp.float32), jnp.asarray(b, jnp.float32)) for k, b in pol.layers],
+        "mean": jnp.asarray(pol.obs_mean, jnp.float32),
+        "std": jnp.asarray(pol.obs_std, jnp.float32),
+        "clip": jnp.asarray(pol.obs_clip, jnp.float32),
+        "normalize": jnp.asarray(pol.normalize),
+    }
+    return params, pol.manifest
+
+
+def actor_forward(params: dict, obs: jax.Array) -> jax.Array:
+    """The exported actor's deterministic action: exojax.policy's numpy forward in jnp."""
+    x = obs.astype(jnp.float32)
+    normed = jnp.clip((x - params["mean"]) / params["std"], -params["clip"], params["clip"])
+    x = jnp.where(params["normalize"], normed, x)
+    for kernel, bias in params["layers"][:-1]:
+        x = jax.nn.relu(x @ kernel + bias)
+    kernel, bias = params["layers"][-1]
+    return jnp.tanh(x @ kernel + bias)
+
+
+def policy(env, folder: str | Path) -> Controller:
+    """The exported policy in `folder`, checked against the env's observation layout."""
+    params, manifest = policy_params(folder)
+    net = manifest["network"]
+    if int(net["obs_size"]) != env.observation_size or int(net["action_size"]) != env.action_size:
+        raise ValueError(f"{folder}: policy maps {net['obs_size']} -> {net['action_size']}, the env has "
+                         f"{env.observation_size} observations and {env.action_size} actions")
+    layout = manifest.get("observation_layout")
+    if layout is not None and [e["name"] for e in layout] != [e["name"] for e in env.observation_layout]:
+        raise ValueError(f"{folder}/manifest.json: observation_layout differs from the env's layout")
+    return Controller("policy", lambda p, obs, state: actor_forward(p, obs), params)
+
+
+def make(name: str, env, *, policy_dir: str | Path | None = None) -> Controller:
+    """Controller `name` (one of NAMES) for `env`, with its tuned default parameters."""
+    if name == "zero":
+        return zero(env)
+    if name == "pd":
+        return pd(env)
+    if name == "computed-torque":
+        return computed_torque(env)
+    if name == "policy":
+        if policy_dir is None:
+            raise ValueError("controller 'policy' needs a policy folder (DIR/policy)")
+        return policy(env, policy_dir)
+    raise ValueError(f"controller {name!r}: must be one of {', '.join(NAMES)}")

@@ -1,0 +1,210 @@
+"""Run a protocol's episodes in MJX as one compiled program and collect per-episode results.
+
+Every episode: `env.reset_to(spec, key)` then a `lax.scan` over the longest episode of the
+batch; each episode stops counting after its own end (time limit or failure) and its state
+is frozen there (no auto-reset), so the scan length only costs compute, never changes a
+number. Episodes run as `pmap` over the local devices of `vmap` over a batch; the protocol
+is cut into equal batches (the last one padded with repeats of its final episode, then
+dropped), so one program serves every batch. Episode i's reset noise comes from
+`fold_in(PRNGKey(seed), i)`: results do not depend on the batch size or device count.
+
+Per episode (all degrees / N m / J, joints in the env's tracked order):
+- `mae_<joint>_deg`: mean over the episode's steps of `metrics["abs_err_<joint>_deg"]`;
+- `return`, `length` (steps done), `failure` (1 if the physics blew up);
+- interaction: mean |exo torque| and |user torque| per joint; exo and user work per
+  joint, net (sum tau * dq) and absolute (sum |tau * dq|), with dq the joint's change over
+  the control step and tau the torque at its end (exact for the exo's held torque, a
+  control-rate estimate for the user's PD torque, which varies over the substeps);
+  `exo_share` = sum |exo torque| / (sum |exo| + sum |user|) over the affected leg;
+- trajectories (length + 1 points from the reset, NaN after the end): angle, goal (deg)
+  and exo torque (N m) of the tracked joints.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from exojax.eval.controllers import Controller
+from exojax.eval.protocol import Protocol
+from exojax.sim.env import EpisodeSpec
+from exojax.sim.observation import JOINTS
+
+
+@dataclass(frozen=True)
+class RolloutResult:
+    """Per-episode numbers (numpy, one entry per protocol episode) and trajectories."""
+
+    metrics: dict[str, np.ndarray]  # name -> (E,) per episode
+    angle_deg: np.ndarray  # (E, T + 1, J) tracked joint angles, NaN after the episode's end
+    goal_deg: np.ndarray  # (E, T + 1, J) desired angles
+    exo_torque: np.ndarray  # (E, T, J) N m
+    joint_names: tuple[str, ...]
+
+    def episode_rows(self, rows: list[dict]) -> list[dict]:
+        """Protocol rows (spec columns) extended with this rollout's per-episode metrics."""
+        out = []
+        for i, row in enumerate(rows):
+            out.append({**row, **{k: float(v[i]) for k, v in self.metrics.items()}})
+        return out
+
+
+def specs_of(protocol: Protocol) -> EpisodeSpec:
+    """The protocol's episodes as one batched EpisodeSpec (numpy leaves)."""
+    return EpisodeSpec(
+        desired_index=np.asarray(protocol.desired_index, np.int32),
+        desired_scale=np.asarray(protocol.desired_scale, np.float32),
+        baseline_index=np.asarray(protocol.baseline_index, np.int32),
+        baseline_scale=np.asarray(protocol.baseline_scale, np.float32),
+        kp=np.asarray(protocol.kp, np.float32),
+        kd=np.asarray(protocol.kd, np.float32),
+        user_torque_limit=np.asarray(protocol.user_torque_limit, np.float32),
+    )
+
+
+def episode_keys(seed: int, n: int) -> jax.Array:
+    """Reset key of every episode: fold_in(PRNGKey(seed), i)."""
+    base = jax.random.PRNGKey(seed)
+    return jax.vmap(lambda i: jax.random.fold_in(base, i))(jnp.arange(n, dtype=jnp.uint32))
+
+
+def tracked_names(env) -> tuple[str, ...]:
+    """hip, knee, ankle (affected leg), then `<joint>_other` when both legs are actuated."""
+    names = list(JOINTS)
+    if len(env.config.actuated_sides) == 2:
+        names += [f"{j}_other" for j in JOINTS]
+    return tuple(names)
+
+
+def make_episode_fn(env, controller_fn, length: int):
+    """f(params, spec, key) -> per-episode sums and per-step trajectories of one episode."""
+    names = [e["name"] for e in env.observation_layout]
+    sides = env.config.actuated_sides
+    i_ang = jnp.asarray([names.index(f"{j}_{s}.angle") for s in sides for j in JOINTS])
+    i_goal = jnp.asarray([names.index(f"{j}_{s}.goal") for s in sides for j in JOINTS])
+    joints = tracked_names(env)
+
+    def episode(params, spec, key):
+        s0 = env.reset_to(spec, key)
+        zeros = lambda n: jnp.zeros((n,), jnp.float32)  # noqa: E731
+        nj = len(joints)
+        acc0 = {"steps": jnp.zeros(()), "return": jnp.zeros(()), "failure": jnp.zeros(()),
+                "abs_err": zeros(nj), "abs_exo": zeros(nj), "abs_user": zeros(3),
+                "exo_work": zeros(nj), "exo_abs_work": zeros(nj), "user_work": zeros(3), "user_abs_work": zeros(3)}
+
+        def body(carry, _):
+            s, alive, acc = carry
+            action = controller_fn(params, s.obs, s)
+            s1 = env.step(s, action)
+            live = alive.astype(jnp.float32)
+            m = s1.metrics
+            err = jnp.stack([m[f"abs_err_{j}_deg"] for j in joints])
+            exo = jnp.stack([m[f"exo_torque_{j}"] for j in joints])
+            user = jnp.stack([m[f"user_torque_{j}"] for j in JOINTS])
+            dq = s1.obs[i_ang] - s.obs[i_ang]
+            dq = jnp.where(m["failure"] > 0, 0.0, dq)
+            acc = {
+                "steps": acc["steps"] + live,
+                "return": acc["return"] + live * s1.reward,
+                "failure": jnp.maximum(acc["failure"], live * m["failure"]),
+                "abs_err": acc["abs_err"] + live * err,
+                "abs_exo": acc["abs_exo"] + live * jnp.abs(exo),
+                "abs_user": acc["abs_user"] + live * jnp.abs(user),
+                "exo_work": acc["exo_work"] + live * exo * dq,
+                "exo_abs_work": acc["exo_abs_work"] + live * jnp.abs(exo * dq),
+                "user_work": acc["user_work"] + live * user * dq[:3],
+                "user_abs_work": acc["user_abs_work"] + live * jnp.abs(user * dq[:3]),
+            }
+            nan = jnp.where(alive, 0.0, jnp.nan)
+            out = (jnp.rad2deg(s1.obs[i_ang]) + nan, jnp.rad2deg(s1.obs[i_goal]) + nan, exo + nan)
+            # Freeze a finished episode: later steps neither count nor move it.
+            s_next = jax.tree_util.tree_map(lambda a, b: jnp.where(alive, a, b), s1, s)
+            alive_next = alive & (s1.done == 0)
+            return (s_next, alive_next, acc), out
+
+        (_, _, acc), (ang, goal, exo) = jax.lax.scan(body, (s0, jnp.asarray(True), acc0), None, length=length)
+        ang = jnp.concatenate([jnp.rad2deg(s0.obs[i_ang])[None], ang])
+        goal = jnp.concatenate([jnp.rad2deg(s0.obs[i_goal])[None], goal])
+        return acc, ang, goal, exo
+
+    return episode
+
+
+def _summarise(acc: dict[str, np.ndarray], joints: tuple[str, ...]) -> dict[str, np.ndarray]:
+    n = np.maximum(acc["steps"], 1.0)
+    out: dict[str, np.ndarray] = {}
+    for i, j in enumerate(joints):
+        out[f"mae_{j}_deg"] = acc["abs_err"][:, i] / n
+    out["return"] = acc["return"]
+    out["length"] = acc["steps"]
+    out["failure"] = acc["failure"]
+    for i, j in enumerate(joints):
+        out[f"exo_torque_{j}_mean_abs"] = acc["abs_exo"][:, i] / n
+    for i, j in enumerate(JOINTS):
+        out[f"user_torque_{j}_mean_abs"] = acc["abs_user"][:, i] / n
+    for i, j in enumerate(joints):
+        out[f"exo_work_{j}_j"] = acc["exo_work"][:, i]
+        out[f"exo_abs_work_{j}_j"] = acc["exo_abs_work"][:, i]
+    for i, j in enumerate(JOINTS):
+        out[f"user_work_{j}_j"] = acc["user_work"][:, i]
+        out[f"user_abs_work_{j}_j"] = acc["user_abs_work"][:, i]
+    exo_sum, user_sum = acc["abs_exo"][:, :3].sum(1), acc["abs_user"].sum(1)
+    out["exo_share"] = exo_sum / np.maximum(exo_sum + user_sum, 1e-9)
+    return out
+
+
+def run_specs(env, controller: Controller, specs: EpisodeSpec, *, seed: int, batch_size: int = 400,
+              params_per_episode: bool = False, devices: list | None = None,
+              length: int | None = None) -> RolloutResult:
+    """Roll out every episode of `specs` (batched EpisodeSpec, numpy leaves) with `controller`.
+
+    `params_per_episode`: the controller's params carry a leading episode axis (a gain
+    search); otherwise they are shared by all episodes.
+    """
+    n = int(np.shape(specs.desired_index)[0])
+    if n == 0:
+        raise ValueError("no episodes to run")
+    devices = list(devices) if devices is not None else jax.local_devices()
+    n_dev = len(devices)
+    if length is None:
+        length = int(np.max(np.asarray(env.episode_lengths)[np.asarray(specs.desired_index)]))
+    per_dev = -(-min(batch_size, n) // n_dev)
+    batch = per_dev * n_dev
+    joints = tracked_names(env)
+    episode = make_episode_fn(env, controller.fn, length)
+    p_axis = 0 if params_per_episode else None
+    fn = jax.pmap(jax.vmap(episode, in_axes=(p_axis, 0, 0)), in_axes=(p_axis, 0, 0), devices=devices)
+    keys = np.asarray(episode_keys(seed, n))
+    params = controller.params
+    chunks = []
+    for start in range(0, n, batch):
+        idx = np.arange(start, start + batch)
+        idx = np.minimum(idx, n - 1)  # pad the last batch with repeats, dropped below
+        shard = lambda x: np.asarray(x)[idx].reshape((n_dev, per_dev) + np.shape(x)[1:])  # noqa: E731
+        p = jax.tree_util.tree_map(shard, params) if params_per_episode else params
+        out = fn(p, jax.tree_util.tree_map(shard, specs), shard(keys))
+        out = jax.tree_util.tree_map(lambda x: np.asarray(x).reshape((batch,) + x.shape[2:]), out)
+        take = min(batch, n - start)
+        chunks.append(jax.tree_util.tree_map(lambda x: x[:take], out))
+    acc, ang, goal, exo = jax.tree_util.tree_map(lambda *xs: np.concatenate(xs), *chunks)
+    acc = {k: np.asarray(v, np.float64) for k, v in acc.items()}
+    return RolloutResult(metrics=_summarise(acc, joints), angle_deg=ang, goal_deg=goal, exo_torque=exo,
+                         joint_names=joints)
+
+
+def run_protocol(env, protocol: Protocol, controller: Controller, *, seed: int, batch_size: int = 400,
+                 devices: list | None = None) -> RolloutResult:
+    """All episodes of `protocol` on `env` (whose desired set must be `protocol.patterns`)."""
+    if list(env.desired_set.names) != list(protocol.patterns.names):
+        raise ValueError("the env's desired set is not the protocol's pattern set: build the env with "
+                         "desired=protocol.patterns")
+    return run_specs(env, controller, specs_of(protocol), seed=seed, batch_size=batch_size, devices=devices)
+
+
+def per_episode_params(params: Any, n: int) -> Any:
+    """Broadcast shared controller params to a leading episode axis of length n."""
+    return jax.tree_util.tree_map(lambda x: np.broadcast_to(np.asarray(x), (n,) + np.shape(x)), params)
