@@ -17,6 +17,7 @@ COMMANDS: dict[str, str] = {
     "data": "exojax.gait.cli",
     "model": "exojax.sim.cli",
     "bench": "exojax.bench.cli",
+    "evaluate": "exojax.eval.cli",
     "train": "exojax.pipeline.train",
     "export": "exojax.pipeline.export",
     "sweep": "exojax.pipeline.sweep",

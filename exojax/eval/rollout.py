@@ -159,11 +159,11 @@ def _summarise(acc: dict[str, np.ndarray], joints: tuple[str, ...]) -> dict[str,
 
 def run_specs(env, controller: Controller, specs: EpisodeSpec, *, seed: int, batch_size: int = 400,
               params_per_episode: bool = False, devices: list | None = None,
-              length: int | None = None) -> RolloutResult:
+              length: int | None = None, params: Any = None) -> RolloutResult:
     """Roll out every episode of `specs` (batched EpisodeSpec, numpy leaves) with `controller`.
 
-    `params_per_episode`: the controller's params carry a leading episode axis (a gain
-    search); otherwise they are shared by all episodes.
+    `params` replaces the controller's own params; with `params_per_episode` they carry a
+    leading episode axis (a gain search), otherwise all episodes share them.
     """
     n = int(np.shape(specs.desired_index)[0])
     if n == 0:
@@ -179,7 +179,7 @@ def run_specs(env, controller: Controller, specs: EpisodeSpec, *, seed: int, bat
     p_axis = 0 if params_per_episode else None
     fn = jax.pmap(jax.vmap(episode, in_axes=(p_axis, 0, 0)), in_axes=(p_axis, 0, 0), devices=devices)
     keys = np.asarray(episode_keys(seed, n))
-    params = controller.params
+    params = controller.params if params is None else params
     chunks = []
     for start in range(0, n, batch):
         idx = np.arange(start, start + batch)

@@ -67,7 +67,8 @@ def grid_search(env, controller: str, *, seed: int = TUNE_SEED, scales=TUNE_SCAL
     import jax
 
     specs = jax.tree_util.tree_map(lambda x: np.tile(np.asarray(x), len(grid)), base)
-    res = run_specs(env, ctrl, specs, seed=seed, params_per_episode=True, batch_size=len(grid) * n_ep)
+    res = run_specs(env, ctrl, specs, seed=seed, params_per_episode=True,
+                    batch_size=len(grid) * n_ep, params=params)
     rows = []
     for g_i, g in enumerate(grid):
         sl = slice(g_i * n_ep, (g_i + 1) * n_ep)

@@ -1,0 +1,120 @@
+"""PNG figures of an evaluation (matplotlib, Agg backend), in the spirit of the paper's Figs 6-13.
+
+- `training_reward`: mean episode return per chunk over training (from DIR/metrics.csv).
+- `tracking`: desired vs tracked angle over the gait cycle, one row per pattern (speed
+  class), one column per joint, a few desired scales (Figs 7, 11).
+- `boxplots`: per-episode MAE per joint grouped by speed class, baseline subject, desired
+  scale or baseline scale (Figs 8-10, 12-13).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import numpy as np
+
+JOINT_TITLES = {"hip": "hip flexion", "knee": "knee flexion", "ankle": "ankle dorsiflexion"}
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def training_reward(metrics_csv: Path, out: Path) -> Path | None:
+    """Plot episode return vs episodes from a run's metrics.csv; None if absent or empty."""
+    if not metrics_csv.is_file():
+        return None
+    with metrics_csv.open() as fh:
+        rows = list(csv.DictReader(fh))
+    y_key = next((k for k in ("episode_return", "episode_reward_mean") if rows and k in rows[0]), None)
+    x_key = next((k for k in ("episodes_total", "episodes", "env_steps") if rows and k in rows[0]), None)
+    if y_key is None or x_key is None:
+        return None
+
+    def num(v):
+        try:
+            return float(v)
+        except (TypeError, ValueError):
+            return math.nan
+
+    x = np.asarray([num(r[x_key]) for r in rows])
+    y = np.asarray([num(r[y_key]) for r in rows])
+    ok = np.isfinite(x) & np.isfinite(y)
+    if not ok.any():
+        return None
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    ax.plot(x[ok], y[ok], lw=1.2)
+    ax.set_xlabel("episodes" if x_key.startswith("episodes") else "env steps")
+    ax.set_ylabel("mean episode return")
+    ax.set_title("Reward per episode during training")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return out
+
+
+def tracking(rows: list[dict], angle_deg: np.ndarray, goal_deg: np.ndarray, out: Path, *, title: str,
+             scales: tuple[float, ...] | None = None) -> Path:
+    """Desired (dashed) vs tracked (solid) angles of repetition 0, per pattern x joint, a few scales."""
+    plt = _plt()
+    patterns = list(dict.fromkeys(r["pattern"] for r in rows))
+    all_scales = sorted({float(r["scale"]) for r in rows})
+    if scales is None:
+        scales = tuple(all_scales[i] for i in sorted({0, len(all_scales) // 2, len(all_scales) - 1}))
+    colors = plt.cm.viridis(np.linspace(0.0, 0.9, len(scales)))
+    fig, axes = plt.subplots(len(patterns), 3, figsize=(11, 2.3 * len(patterns) + 0.6), squeeze=False, sharex=True)
+    for pi, pat in enumerate(patterns):
+        for si, s in enumerate(scales):
+            idx = [i for i, r in enumerate(rows) if r["pattern"] == pat and abs(float(r["scale"]) - s) < 1e-6]
+            if not idx:
+                continue
+            i = idx[0]
+            n = int(np.sum(np.isfinite(angle_deg[i, :, 0])))
+            pct = np.linspace(0.0, 100.0, n)
+            for j in range(3):
+                ax = axes[pi, j]
+                ax.plot(pct, goal_deg[i, :n, j], "--", color=colors[si], lw=1.0)
+                ax.plot(pct, angle_deg[i, :n, j], "-", color=colors[si], lw=1.2, label=f"x{s:g}")
+        speed = next(r["speed_class"] for r in rows if r["pattern"] == pat)
+        axes[pi, 0].set_ylabel(f"{pat}\n({speed}), deg", fontsize=8)
+    for j, name in enumerate(("hip", "knee", "ankle")):
+        axes[0, j].set_title(JOINT_TITLES[name])
+        axes[-1, j].set_xlabel("% gait cycle")
+    axes[0, 2].legend(fontsize=7, title="scale (solid tracked,\ndashed desired)", title_fontsize=7, loc="best")
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
+def boxplot(episodes: list[dict], key: str, out: Path, *, title: str, xlabel: str) -> Path:
+    """Box plot of per-episode MAE per joint, one box per value of `key` (protocol order)."""
+    plt = _plt()
+    groups = list(dict.fromkeys(e[key] for e in episodes))
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.6), squeeze=False)
+    for j, name in enumerate(("hip", "knee", "ankle")):
+        ax = axes[0, j]
+        data = [[e[f"mae_{name}_deg"] for e in episodes if e[key] == g] for g in groups]
+        ax.boxplot(data, showfliers=True)
+        ax.set_xticks(range(1, len(groups) + 1))
+        ax.set_xticklabels([f"{g:g}" if isinstance(g, float) else str(g) for g in groups], rotation=45,
+                           ha="right", fontsize=8)
+        ax.set_title(JOINT_TITLES[name])
+        ax.set_xlabel(xlabel)
+        ax.grid(alpha=0.3, axis="y")
+    axes[0, 0].set_ylabel("MAE per episode, deg")
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out

@@ -1,0 +1,312 @@
+"""The exo gait env in native MuJoCo + numpy: the sim-to-sim twin of `exojax.sim.env`.
+
+Same model (`ExoModel.mj_model`, the very MjModel MJX runs), same control step (exo torque
+held for `n_substeps` physics steps, the user's PD toward their targets recomputed every
+substep), same observation layout, reward, metrics and episode specs; float64 throughout
+(MJX runs float32). It lets an exported numpy policy (`exojax.policy.load`) drive the
+plain MuJoCo that users take away, and checks that what was learnt in MJX holds there.
+
+Episode specs are `exojax.sim.env.EpisodeSpec`-like objects of scalars (or plain dicts
+with the same keys). `reset_to(spec, noise_q, noise_v)` takes the reset noise explicitly
+(degrees already converted: radians and rad/s, (6,) each, affected leg first), so an
+episode can start from exactly the state MJX drew; `reset_noise` draws it as the MJX env
+does from a jax key (a host-side copy of the same formula). Random torque perturbations
+(`user.perturbation_torque > 0`) are drawn from a numpy generator here: same distribution
+as MJX, not the same pulses.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from exojax import gait
+from exojax.gait.table import N_SEGMENTS, spline_coefficients
+from exojax.sim.env_config import EnvConfig
+from exojax.sim.model import ExoModel, build_model, foot_vertical_force_native
+from exojax.sim.observation import JOINTS, observation_layout
+
+SPEC_FIELDS = ("desired_index", "desired_scale", "baseline_index", "baseline_scale", "kp", "kd", "user_torque_limit")
+
+
+class _Table:
+    """Host-side periodic-spline lookup of a pattern set (same splines as gait.GaitTable)."""
+
+    def __init__(self, patterns: gait.PatternSet):
+        self.coef = np.stack([spline_coefficients(p.angles_deg) for p in patterns])  # (P, 100, 4, 3)
+        self.stride_time = np.asarray([p.stride_time_s for p in patterns], np.float64)
+        dense = np.linspace(0.0, 1.0, 2000, endpoint=False)
+        q = np.stack([self._eval(i, dense) for i in range(len(patterns))])  # (P, D, 3)
+        self.q_min, self.q_max = q.min(axis=1), q.max(axis=1)
+
+    def _eval(self, index: int, phase: np.ndarray) -> np.ndarray:
+        u = np.mod(phase, 1.0) * N_SEGMENTS
+        k = np.clip(np.floor(u).astype(int), 0, N_SEGMENTS - 1)
+        t = (u - k)[..., None]
+        c = self.coef[index, k]
+        return c[..., 0, :] + t * (c[..., 1, :] + t * (c[..., 2, :] + t * c[..., 3, :]))
+
+    def lookup(self, index: int, phase: float) -> tuple[np.ndarray, np.ndarray]:
+        """Angle (3,) rad and velocity (3,) rad/s at `phase` (cycles)."""
+        u = float(np.mod(phase, 1.0)) * N_SEGMENTS
+        k = min(max(int(np.floor(u)), 0), N_SEGMENTS - 1)
+        t = u - k
+        c = self.coef[index, k]
+        q = c[0] + t * (c[1] + t * (c[2] + t * c[3]))
+        dq = c[1] + t * (2.0 * c[2] + t * 3.0 * c[3])
+        return q, dq * (N_SEGMENTS / self.stride_time[index])
+
+    def acceleration(self, index: int, phase: float) -> np.ndarray:
+        """Angular acceleration (3,) rad/s^2 at `phase` (the spline's second derivative)."""
+        u = float(np.mod(phase, 1.0)) * N_SEGMENTS
+        k = min(max(int(np.floor(u)), 0), N_SEGMENTS - 1)
+        c = self.coef[index, k]
+        return (2.0 * c[2] + 6.0 * c[3] * (u - k)) * (N_SEGMENTS / self.stride_time[index]) ** 2
+
+
+def tracking_reward_np(q, q_des, pmin, pmax, *, w_tracking, w_band, joint_weights, band):
+    """numpy copy of `exojax.sim.reward.tracking_reward`: (reward, tracking part, band part)."""
+    jw = np.asarray(joint_weights, np.float64)
+    f = -np.abs(q - q_des)
+    g = -np.maximum(q - (pmax + band), 0.0) - np.maximum((pmin - band) - q, 0.0)
+    tracking, band_part = w_tracking * np.sum(jw * f), w_band * np.sum(jw * g)
+    return tracking + band_part, tracking, band_part
+
+
+def _spec_value(spec: Any, name: str) -> float:
+    v = spec[name] if isinstance(spec, dict) else getattr(spec, name)
+    return float(np.asarray(v))
+
+
+class NativeExoGaitEnv:
+    """One env in native MuJoCo. `reset_to` -> obs; `step(action)` -> (obs, reward, done, metrics)."""
+
+    def __init__(self, config: EnvConfig = EnvConfig(), *, model: ExoModel | None = None,
+                 desired: gait.PatternSet | None = None, baseline: gait.PatternSet | None = None,
+                 perturbation_seed: int = 0):
+        self.config = config
+        self.model = model if model is not None else build_model(config.model)
+        self.desired_set = desired if desired is not None else gait.load_set(config.desired_set)
+        self.baseline_set = baseline if baseline is not None else gait.load_set(config.baseline_set)
+        self.desired = _Table(self.desired_set)
+        self.baseline = _Table(self.baseline_set)
+        self.mj_model = self.model.mj_model
+        self.data = mujoco.MjData(self.mj_model)
+        self.control_dt = float(self.model.cfg.control_dt)
+        self.n_substeps = int(self.model.n_substeps)
+        self.episode_lengths = np.rint(self.desired.stride_time / self.control_dt).astype(np.int32)
+        m = self.model
+        aff, oth = config.affected_side, config.other_side
+        self._sides = config.actuated_sides
+        self._q_aff, self._v_aff = m.qpos_joint[aff], m.qvel_joint[aff]
+        self._q_oth, self._v_oth = m.qpos_joint[oth], m.qvel_joint[oth]
+        self._user_aff, self._user_oth = m.user_actuator[aff], m.user_actuator[oth]
+        self._exo_act = np.concatenate([m.exo_actuator[s] for s in self._sides])
+        self._layout = observation_layout(config)
+        self._foot_aff = 0 if aff == "r" else 1
+        self._harness = config.model.pelvis == "harness"
+        if self._harness:
+            self._pelvis_z = int(m.pelvis_qpos[1])
+            self._foot_geoms = np.concatenate([m.foot_geoms["r"], m.foot_geoms["l"]])
+            self._foot_radius = self.mj_model.geom_size[self._foot_geoms, 0]
+        self._pert_rng = np.random.default_rng(perturbation_seed)
+        self.spec: dict[str, float] = {}
+        self.step_count = 0
+
+    # ------------------------------------------------------------------ interface
+    @property
+    def observation_size(self) -> int:
+        """Length of the observation vector (the MJX env's layout)."""
+        return len(self._layout)
+
+    @property
+    def action_size(self) -> int:
+        """3 or 6 exo torques in [-1, 1]."""
+        return 3 * len(self._sides)
+
+    @property
+    def observation_layout(self) -> list[dict[str, str]]:
+        """Name and unit of every observation element."""
+        return list(self._layout)
+
+    @property
+    def tracked_names(self) -> list[str]:
+        """hip, knee, ankle (+ `<joint>_other` when both legs are actuated)."""
+        return list(JOINTS) + ([f"{j}_other" for j in JOINTS] if len(self._sides) == 2 else [])
+
+    def episode_length(self) -> int:
+        """Control steps of the current episode."""
+        return int(self.episode_lengths[int(self.spec["desired_index"])])
+
+    # ------------------------------------------------------------------ episodes
+    def reset_to(self, spec: Any, noise_q: np.ndarray | None = None, noise_v: np.ndarray | None = None) -> np.ndarray:
+        """Start episode `spec` at the desired first frame plus the given noise (zero if None)."""
+        self.spec = {k: _spec_value(spec, k) for k in SPEC_FIELDS}
+        self.spec["desired_index"] = int(self.spec["desired_index"])
+        self.spec["baseline_index"] = int(self.spec["baseline_index"])
+        nq = np.zeros(6) if noise_q is None else np.asarray(noise_q, np.float64)
+        nv = np.zeros(6) if noise_v is None else np.asarray(noise_v, np.float64)
+        d = self.data
+        mujoco.mj_resetData(self.mj_model, d)
+        g_aff, g_oth, v_aff, v_oth = self._goals(0.0)
+        d.qpos[self._q_aff] = g_aff + nq[:3]
+        d.qpos[self._q_oth] = g_oth + nq[3:]
+        d.qvel[self._v_aff] = v_aff + nv[:3]
+        d.qvel[self._v_oth] = v_oth + nv[3:]
+        if self._harness:
+            mujoco.mj_kinematics(self.mj_model, d)
+            bottom = np.min(d.geom_xpos[self._foot_geoms, 2] - self._foot_radius)
+            d.qpos[self._pelvis_z] -= bottom
+        mujoco.mj_forward(self.mj_model, d)  # actuator_force etc. of the initial state
+        d.actuator_force[:] = 0.0  # MJX's fresh data carries zero actuator force at reset
+        self.step_count = 0
+        self._qacc = np.zeros(self.action_size)
+        self._pert_torque, self._pert_left = np.zeros(3), np.zeros(3, np.int64)
+        self.failed = False
+        return self._observe(0.0)
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, dict[str, float]]:
+        """One control step; returns (obs, reward, done, metrics) as the MJX env's State fields."""
+        c, s, d, m = self.config, self.spec, self.data, self.mj_model
+        k = self.step_count
+        stride = self.desired.stride_time[s["desired_index"]]
+        phase_now = k * self.control_dt / stride
+        tgt_b, tgt_h, vtgt_b, vtgt_h = self._user_targets(phase_now)
+        self._perturbation()
+        exo = np.clip(np.asarray(action, np.float64), -1.0, 1.0) * c.torque_limit
+        qpos0, qvel0, act0 = d.qpos.copy(), d.qvel.copy(), d.act.copy()
+        force0 = d.actuator_force.copy()
+        v_before = self._tracked(d.qvel, velocity=True)
+        d.ctrl[:] = 0.0
+        d.ctrl[self._exo_act] = exo
+        lim = s["user_torque_limit"]
+        with np.errstate(all="ignore"):
+            for _ in range(self.n_substeps):
+                q_a, v_a = d.qpos[self._q_aff], d.qvel[self._v_aff]
+                q_o, v_o = d.qpos[self._q_oth], d.qvel[self._v_oth]
+                u_a = np.clip(s["kp"] * (tgt_b - q_a) + s["kd"] * (vtgt_b - v_a), -lim, lim)
+                u_a = u_a + self._pert_torque + self._spasticity(v_a)
+                u_o = np.clip(s["kp"] * (tgt_h - q_o) + s["kd"] * (vtgt_h - v_o), -lim, lim)
+                d.ctrl[self._user_aff] = u_a
+                d.ctrl[self._user_oth] = u_o
+                mujoco.mj_step(m, d)
+        finite = bool(np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel)))
+        k1 = k + 1
+        self.step_count = k1
+        phase = k1 * self.control_dt / stride
+        length = self.episode_length()
+        if finite:
+            self._qacc = (self._tracked(d.qvel, velocity=True) - v_before) / self.control_dt
+        else:  # keep the last good state, as the MJX env does
+            d.qpos[:], d.qvel[:], d.act[:] = qpos0, qvel0, act0
+            d.actuator_force[:] = force0
+            self._qacc = np.zeros(self.action_size)
+            self.failed = True
+        q = self._tracked(d.qpos, velocity=False)
+        goal = self._tracked_goal(phase)[0]
+        pmin, pmax = self._extremes()
+        reward, r_track, r_band = tracking_reward_np(
+            q, goal, pmin, pmax, w_tracking=c.w_tracking, w_band=c.w_band,
+            joint_weights=tuple(c.joint_weights) * len(self._sides), band=np.deg2rad(c.band_deg))
+        if not finite:
+            reward = -c.w_tracking * c.failure_error_rad * self.action_size * (length - k)
+        done = (not finite) or k1 >= length
+        obs = self._observe(phase)
+        err = np.rad2deg(np.abs(goal - q))
+        exo_applied = d.actuator_force[self._exo_act]
+        user_applied = d.actuator_force[self._user_aff]
+        grf = float(foot_vertical_force_native(self.model, d)[self._foot_aff])
+        names = self.tracked_names
+        metrics = {f"abs_err_{n}_deg": float(err[i]) for i, n in enumerate(names)}
+        metrics.update({f"exo_torque_{n}": float(exo_applied[i]) for i, n in enumerate(names)})
+        metrics.update({f"user_torque_{j}": float(user_applied[i]) for i, j in enumerate(JOINTS)})
+        metrics.update(reward_tracking=float(r_track), reward_band=float(r_band), grf_z=grf,
+                       foot_contact=float(grf > c.contact_threshold))
+        if not finite:
+            metrics = {n: 0.0 for n in metrics}
+        metrics["failure"] = 0.0 if finite else 1.0
+        return obs, float(reward), bool(done), metrics
+
+    # ------------------------------------------------------------------ pieces
+    def _goals(self, phase: float):
+        s = self.spec
+        q_d, v_d = self.desired.lookup(s["desired_index"], phase)
+        q_h, v_h = self.desired.lookup(s["desired_index"], phase + 0.5)
+        sc = s["desired_scale"]
+        sh = sc if self.config.user.healthy_leg_scaled else 1.0
+        return sc * q_d, sh * q_h, sc * v_d, sh * v_h
+
+    def _user_targets(self, phase: float):
+        s = self.spec
+        q_b, v_b = self.baseline.lookup(s["baseline_index"], phase)
+        ratio = self.baseline.stride_time[s["baseline_index"]] / self.desired.stride_time[s["desired_index"]]
+        _, q_h, _, v_h = self._goals(phase)
+        return s["baseline_scale"] * q_b, q_h, s["baseline_scale"] * v_b * ratio, v_h
+
+    def _tracked(self, x: np.ndarray, *, velocity: bool) -> np.ndarray:
+        a = x[self._v_aff if velocity else self._q_aff]
+        if len(self._sides) == 1:
+            return a.copy()
+        return np.concatenate([a, x[self._v_oth if velocity else self._q_oth]])
+
+    def _tracked_goal(self, phase: float):
+        s = self.spec
+        q_d, v_d = self.desired.lookup(s["desired_index"], phase)
+        q_d, v_d = s["desired_scale"] * q_d, s["desired_scale"] * v_d
+        if len(self._sides) == 1:
+            return q_d, v_d
+        q_o, v_o = self.desired.lookup(s["desired_index"], phase + 0.5)
+        return np.concatenate([q_d, s["desired_scale"] * q_o]), np.concatenate([v_d, s["desired_scale"] * v_o])
+
+    def _extremes(self):
+        i, sc = self.spec["desired_index"], self.spec["desired_scale"]
+        n = len(self._sides)
+        return np.tile(self.desired.q_min[i] * sc, n), np.tile(self.desired.q_max[i] * sc, n)
+
+    def _observe(self, phase: float) -> np.ndarray:
+        c, d = self.config, self.data
+        q = self._tracked(d.qpos, velocity=False)
+        v = self._tracked(d.qvel, velocity=True)
+        goal = self._tracked_goal(phase)[0]
+        torque = d.actuator_force[self._exo_act] / c.torque_limit
+        per_joint = np.stack([torque, v, q, v, self._qacc, goal - q, goal], axis=-1)
+        parts = [per_joint.reshape(-1)]
+        if c.obs.phase:
+            ang = 2.0 * np.pi * phase
+            parts.append(np.array([np.sin(ang), np.cos(ang)]))
+        stride = self.desired.stride_time[self.spec["desired_index"]]
+        for ahead in c.obs.preview_steps:
+            parts.append(self._tracked_goal(phase + ahead * self.control_dt / stride)[0])
+        if c.obs.other_leg and len(self._sides) == 1:
+            parts.append(np.stack([d.qpos[self._q_oth], d.qvel[self._v_oth]], axis=-1).reshape(-1))
+        obs = np.concatenate(parts)
+        return np.where(np.isfinite(obs), obs, 0.0)
+
+    def _perturbation(self) -> None:
+        u = self.config.user
+        if u.perturbation_torque == 0.0:
+            return
+        start = self._pert_rng.uniform(size=3) < u.perturbation_rate * self.control_dt
+        size = self._pert_rng.uniform(-1.0, 1.0, size=3) * u.perturbation_torque
+        n = max(1, int(round(u.perturbation_duration / self.control_dt)))
+        new = start & (self._pert_left <= 0)
+        self._pert_left = np.where(new, n, np.maximum(self._pert_left - 1, 0))
+        self._pert_torque = np.where(new, size, np.where(self._pert_left > 0, self._pert_torque, 0.0))
+
+    def _spasticity(self, v: np.ndarray) -> np.ndarray:
+        u = self.config.user
+        if u.spasticity_gain == 0.0:
+            return np.zeros_like(v)
+        return -u.spasticity_gain * np.sign(v) * np.maximum(np.abs(v) - u.spasticity_threshold, 0.0)
+
+
+def reset_noise(key: Any, config: EnvConfig) -> tuple[np.ndarray, np.ndarray]:
+    """The reset noise (rad (6,), rad/s (6,)) the MJX env draws from `key` in `reset_to`."""
+    import jax
+
+    k_q, k_v, _ = jax.random.split(key, 3)
+    nq = np.deg2rad(config.reset_noise_deg) * np.asarray(jax.random.uniform(k_q, (6,), minval=-1.0, maxval=1.0))
+    nv = config.reset_vel_noise * np.asarray(jax.random.uniform(k_v, (6,), minval=-1.0, maxval=1.0))
+    return nq.astype(np.float64), nv.astype(np.float64)
