@@ -49,7 +49,8 @@ class TrainConfig:
     changes nothing in the learning, but resume is exact only with the same chunking.
     """
 
-    num_env_steps: int = 2_000_000  # over all envs; rounded up to whole iterations
+    # Env steps over all envs, rounded up to whole chunks (one compiled program per run).
+    num_env_steps: int = 2_000_000
     chunk_iterations: int = 250
     checkpoint_every: int = 10  # chunks; a checkpoint is also written at the end
     keep_checkpoints: int = 3

@@ -22,6 +22,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "this same run (then it is continued)")
     parser.add_argument("--progress", choices=["auto", "bar", "lines", "none"], default=None,
                         help="progress display (default: train.progress of the config)")
+    parser.add_argument("--evaluate", action="store_true",
+                        help="when training is complete, evaluate the policy on the config's eval.stages "
+                             "(`exojax evaluate`), so one command trains, exports and evaluates")
     parser.add_argument("--stop-after", type=int, default=None, metavar="CHUNKS",
                         help="end this session after CHUNKS chunks (checkpointed; continue with --resume), "
                              "e.g. to fit a batch-queue time limit")
@@ -50,6 +53,7 @@ def run(args: argparse.Namespace) -> int:
         run_dir, resume = runs.claim_run_dir(cfg, args.out)
         require = False
         if resume:
+            runs.check_version(runs.read_config(run_dir), run_dir / runs.CONFIG, __version__)
             print(f"exojax train: {run_dir} holds this same run; continuing it", file=sys.stderr)
     run_dir.mkdir(parents=True, exist_ok=True)
     enable_compile_cache()
@@ -62,4 +66,12 @@ def run(args: argparse.Namespace) -> int:
             return 130
     print(f"run folder: {result.run_dir}  ({result.env_steps:,d}/{result.total_env_steps:,d} env steps, "
           f"{'complete' if result.complete else 'stopped'})")
+    if args.evaluate and result.complete:
+        from exojax.pipeline.export import load_evaluate_run, summarize
+
+        evaluate_run = load_evaluate_run()
+        if evaluate_run is not None:
+            stages = tuple(cfg.eval.stages)
+            out = evaluate_run(run_dir, stages=stages, controller="policy", engine="mjx")
+            print(f"evaluated stages {', '.join(map(str, stages))}: {summarize(out)}")
     return 0

@@ -1,0 +1,234 @@
+"""`exojax train / export / sweep` end to end on experiments/tiny.toml (the real exo env, light model).
+
+MJX compiles dominate (tens of seconds each), so the module trains the tiny run twice and
+shares both folders: one uninterrupted run, one stopped after 2 of 4 chunks, "crashed"
+(its newest checkpoint deleted, as if the process died before writing it) and resumed.
+The rest (refusals, export, numpy policy) reuse these folders.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+from pathlib import Path
+
+import jax
+import numpy as np
+import pytest
+
+from exojax import __version__, cli
+from exojax import policy as np_policy
+from exojax.experiment import load_experiment, make_env
+from exojax.pipeline import metrics as mlib
+from exojax.pipeline import policy_io, runs
+from exojax.pipeline.checkpoints import restore
+
+REPO = Path(__file__).resolve().parents[1]
+TINY = REPO / "experiments" / "tiny.toml"
+TIMING = ("env_steps_per_s", "updates_per_s", "wall_s", "elapsed_s", "compile_s")
+
+
+def _train(*args: str) -> int:
+    return cli.main(["train", *args, "--progress", "lines"]) if "--resume" not in args else cli.main(["train", *args])
+
+
+@pytest.fixture(scope="module")
+def root(tmp_path_factory) -> Path:
+    return tmp_path_factory.mktemp("pipeline")
+
+
+@pytest.fixture(scope="module")
+def full_run(root: Path) -> Path:
+    out = root / "full"
+    assert _train("--config", str(TINY), "--out", str(out)) == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def resumed_run(root: Path, full_run: Path) -> dict:
+    out = root / "interrupted"
+    assert _train("--config", str(TINY), "--out", str(out), "--stop-after", "2") == 0
+    ck = out / runs.CHECKPOINTS
+    steps_before = sorted(int(p.name) for p in ck.iterdir() if p.name.isdigit())
+    rows_before = runs.read_csv(out / runs.METRICS)
+    status_before = runs.read_run_json(out)["status"]
+    shutil.rmtree(ck / str(max(steps_before)))  # the crash: chunk 2's row was written, its checkpoint not
+    assert cli.main(["train", "--resume", str(out)]) == 0
+    return {"dir": out, "steps_before": steps_before, "rows_before": rows_before, "status_before": status_before}
+
+
+def _ckpt_arrays(run_dir: Path) -> list[np.ndarray]:
+    cfg = runs.read_config(run_dir)
+    env = make_env(cfg.env)
+    from exojax.agents import ddpg
+
+    template = jax.eval_shape(lambda: ddpg.init(env, cfg.agent, cfg.seed))
+    state, _ = restore(run_dir / runs.CHECKPOINTS, template)
+    return [np.asarray(x) for x in jax.tree.leaves(state) if isinstance(x, jax.Array)]
+
+
+def test_help_lists_pipeline_commands(capsys):
+    with pytest.raises(SystemExit):
+        cli.main(["--help"])
+    text = capsys.readouterr().out
+    for name in ("train", "export", "sweep"):
+        assert name in text
+
+
+def test_train_writes_run_folder(full_run: Path):
+    cfg = load_experiment(TINY).replace(exojax_version=__version__)
+    assert runs.read_config(full_run) == cfg  # resolved config, reloads to the same ExperimentConfig
+    text = (full_run / runs.CONFIG).read_text()
+    assert "config_version = 1" in text and f'exojax_version = "{__version__}"' in text
+    with (full_run / runs.METRICS).open() as fh:
+        header = fh.readline().strip().split(",")
+    assert header == mlib.columns(["hip", "knee", "ankle"])
+    rows = runs.read_csv(full_run / runs.METRICS)
+    assert [int(r["env_steps"]) for r in rows] == [200, 400, 600, 800]  # 4 chunks x 50 iterations x 4 envs
+    assert [int(r["chunk"]) for r in rows] == [1, 2, 3, 4]
+    assert float(rows[0]["compile_s"]) > 0 and all(r["compile_s"] == "" for r in rows[1:])
+    assert all(float(r["env_steps_per_s"]) > 0 and float(r["utd"]) == 0.5 for r in rows)
+    assert int(rows[-1]["updates"]) == (200 - 64 // 4 + 1) * 2  # updates start once warm-up (64 steps) is full
+    done = [r for r in rows if int(r["episodes"]) > 0]
+    assert done, "no episode finished in 800 env steps"
+    for r in done:  # episode-mean tracking error of the env, in degrees
+        for j in ("hip", "knee", "ankle"):
+            assert 0.0 < float(r[f"mae_{j}_deg"]) < 180.0
+        assert math.isfinite(float(r["episode_return"])) and float(r["episode_return"]) < 0
+    assert max(float(r["mae_hip_deg"]) for r in done) > 3.2  # degrees, not radians
+    assert int(rows[-1]["episodes_total"]) == sum(int(r["episodes"]) for r in rows)
+    log = (full_run / runs.LOG).read_text()
+    assert "compiled:" in log and "env steps/s" in log and "policy written" in log
+    info = runs.read_run_json(full_run)
+    assert info["status"] == "complete" and info["devices"] == jax.device_count()
+    assert info["sessions"][0]["chunk_compile_s"] > 0
+    from exojax.agents import ddpg
+
+    assert ddpg.latest_step(full_run / runs.CHECKPOINTS) == 200
+    assert (full_run / "policy" / "actor.npz").is_file() and (full_run / "policy" / "manifest.json").is_file()
+    assert not (full_run / runs.LOCK).exists()
+
+
+def test_resume_equals_uninterrupted_bitwise(full_run: Path, resumed_run: dict):
+    out = resumed_run["dir"]
+    assert resumed_run["steps_before"] == [50, 100] and resumed_run["status_before"] == "stopped"
+    assert len(resumed_run["rows_before"]) == 2
+    a, b = _ckpt_arrays(full_run), _ckpt_arrays(out)
+    assert len(a) == len(b) and all(x.dtype == y.dtype and np.array_equal(x, y, equal_nan=True) for x, y in zip(a, b))
+    assert policy_io.same_export(full_run / "policy", out / "policy")
+    ra, rb = runs.read_csv(full_run / runs.METRICS), runs.read_csv(out / runs.METRICS)
+    strip = lambda rows: [{k: v for k, v in r.items() if k not in TIMING} for r in rows]  # noqa: E731
+    assert strip(ra) == strip(rb)  # chunk 2's orphan row was dropped and recomputed identically
+    info = runs.read_run_json(out)
+    assert [s["resumed"] for s in info["sessions"]] == [False, True] and info["status"] == "complete"
+    assert "resumed from checkpoint" in (out / runs.LOG).read_text()
+
+
+def test_refuses_to_overwrite(full_run: Path, root: Path, capsys):
+    before = (full_run / runs.CONFIG).read_text()
+    assert _train("--config", str(TINY), "--set", "agent.actor_lr=3e-4", "--out", str(full_run)) == 2
+    err = capsys.readouterr().err
+    assert "different run" in err and "agent.actor_lr: 0.001 -> 0.0003" in err and str(full_run) in err
+    assert (full_run / runs.CONFIG).read_text() == before
+    other = root / "other"
+    other.mkdir()
+    (other / "data.csv").write_text("x\n")
+    assert _train("--config", str(TINY), "--out", str(other)) == 2
+    assert "not empty and holds no exojax run" in capsys.readouterr().err
+    assert sorted(p.name for p in other.iterdir()) == ["data.csv"]
+
+
+def test_resume_refuses_missing_corrupt_and_other_version(full_run: Path, root: Path, capsys):
+    empty = root / "no-ckpt"
+    empty.mkdir()
+    shutil.copy(full_run / runs.CONFIG, empty / runs.CONFIG)
+    assert cli.main(["train", "--resume", str(empty)]) == 2
+    err = capsys.readouterr().err
+    assert "no checkpoint in" in err and str(empty / runs.CHECKPOINTS) in err
+
+    assert cli.main(["train", "--resume", str(root / "absent")]) == 2
+    assert "does not exist" in capsys.readouterr().err
+
+    old = root / "old-version"
+    old.mkdir()
+    text = (full_run / runs.CONFIG).read_text()
+    (old / runs.CONFIG).write_text(text.replace("config_version = 1", "config_version = 2"))
+    assert cli.main(["train", "--resume", str(old)]) == 2
+    err = capsys.readouterr().err
+    assert "config_version = 2" in err and str(old / runs.CONFIG) in err
+    (old / runs.CONFIG).write_text(text.replace(f'exojax_version = "{__version__}"', 'exojax_version = "0.0.1"'))
+    assert cli.main(["train", "--resume", str(old)]) == 2
+    assert "written by exojax 0.0.1" in capsys.readouterr().err
+
+    bad = root / "corrupt"
+    shutil.copytree(full_run, bad)
+    step_dir = bad / runs.CHECKPOINTS / "200"
+    for f in (step_dir / "state").rglob("*"):
+        if f.is_file() and f.stat().st_size > 0 and "metadata" not in f.name:
+            f.write_bytes(b"\0" * 7)
+    assert cli.main(["train", "--resume", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert "corrupt" in err and str(step_dir) in err
+
+
+def test_export_numpy_policy_matches_jax(full_run: Path, root: Path, capsys):
+    from exojax.agents import ddpg
+
+    assert cli.main(["export", str(full_run)]) == 0
+    assert "policy unchanged" in capsys.readouterr().out  # the end-of-training export is up to date
+    cfg = runs.read_config(full_run)
+    env = make_env(cfg.env)
+    params, step, env_steps = policy_io.restore_params(cfg, env, full_run / runs.CHECKPOINTS)
+    assert (step, env_steps) == (200, 800)
+    pol = np_policy.load(full_run / "policy")
+    man = pol.manifest
+    assert man["action_names"] == ["exo_hip_r", "exo_knee_r", "exo_ankle_r"] == pol.action_names
+    assert man["torque_limit_nm"] == 220.0 and pol.action_scale.tolist() == [220.0] * 3
+    assert man["observation_layout"] == env.observation_layout and len(man["observation_layout"]) == pol.obs_size
+    assert man["env"]["model"]["pelvis"] == "fixed" and man["checkpoint"] == {"iteration": 200, "env_steps": 800}
+    obs = np.random.default_rng(0).normal(size=(64, pol.obs_size)).astype(np.float32)
+    jax_act = np.asarray(ddpg.make_policy(params, cfg.agent)(obs))
+    np.testing.assert_allclose(pol(obs), jax_act, atol=2e-6)
+    assert np.abs(jax_act).max() <= 1.0
+
+    # a different export is never silently replaced
+    man_path = full_run / "policy" / "manifest.json"
+    doctored = json.loads(man_path.read_text())
+    doctored["torque_limit_nm"] = 1.0
+    man_path.write_text(json.dumps(doctored))
+    assert cli.main(["export", str(full_run)]) == 2
+    assert "--force" in capsys.readouterr().err
+    assert json.loads(man_path.read_text())["torque_limit_nm"] == 1.0
+    assert cli.main(["export", str(full_run), "--force"]) == 0
+    assert "policy replaced" in capsys.readouterr().out
+    assert cli.main(["export", str(full_run), "--out", str(root / "exported")]) == 0
+    assert policy_io.same_export(full_run / "policy", root / "exported")
+
+
+def test_sweep_rejects_structural_grid_keys(capsys):
+    assert cli.main(["sweep", "--config", str(TINY), "--seeds", "0-1", "--grid", "agent.batch_size=8,16"]) == 2
+    err = capsys.readouterr().err
+    assert "agent.batch_size is not sweepable" in err and "agent.actor_lr" in err
+
+
+@pytest.mark.slow
+def test_sweep_members_and_summary(root: Path):
+    out = root / "sweep"
+    assert cli.main(["sweep", "--config", str(TINY), "--seeds", "0-1", "--grid", "agent.actor_lr=1e-3,3e-4",
+                     "--out", str(out), "--progress", "lines"]) == 0
+    meta = runs.read_run_json(out)
+    assert meta["status"] == "complete" and len(meta["members"]) == 4
+    for k, m in enumerate(meta["members"]):
+        d = out / "members" / str(k)
+        cfg = runs.read_config(d)
+        assert cfg.seed == m["seed"] and cfg.agent.actor_lr == m["hparams"]["actor_lr"]
+        rows = runs.read_csv(d / runs.METRICS)
+        assert [int(r["env_steps"]) for r in rows] == [200, 400, 600, 800]
+        assert np_policy.load(d / "policy").action_names == ["exo_hip_r", "exo_knee_r", "exo_ankle_r"]
+    summary = runs.read_csv(out / "summary.csv")
+    train_rows = [r for r in summary if r["source"] == "train"]
+    assert len(train_rows) == 2 * 3 and all(r["seeds"] in ("1", "2") for r in train_rows)
+    assert "± " in (out / "summary.md").read_text()
+    # seed 0 with lr 1e-3 in the sweep trains the same run as `exojax train` alone (up to float rounding)
+    assert len(runs.read_csv(out / "members.csv")) == 4
