@@ -123,7 +123,6 @@ def test_claim_run_dir_rules(tmp_path: Path):
     d, cont = runs.claim_run_dir(cfg, None, root=tmp_path / "runs")
     assert not cont and d.parent == tmp_path / "runs" and d.name.startswith("tiny-seed0-")
     d.mkdir(parents=True)
-    assert runs.default_run_dir(cfg, tmp_path / "runs", now=None) != d or True
     # new and empty folders are fine
     assert runs.claim_run_dir(cfg, tmp_path / "new") == (tmp_path / "new", False)
     (tmp_path / "empty").mkdir()
@@ -258,7 +257,9 @@ def test_members_and_summary_statistics():
 
 def test_eval_overall_from_result_or_csv(tmp_path: Path):
     rows = [{"joint": "hip", "mae_deg_mean": 1.25, "mae_deg_sd": 0.1, "episodes": 4}]
-    assert sweep_cli.eval_overall({"stage1": {"overall": rows}}, tmp_path, 1) == {"hip": 1.25}
+    # evaluate_run's summary: {"out_dir": ..., "stages": {stage: {"overall": rows, ...}}}
+    assert sweep_cli.eval_overall({"out_dir": "x", "stages": {1: {"overall": rows}}}, tmp_path, 1) == {"hip": 1.25}
+    assert sweep_cli.eval_overall({"out_dir": "x", "stages": {2: {"overall": rows}}}, tmp_path, 1) is None
     assert sweep_cli.eval_overall({}, tmp_path, 1) is None
     (tmp_path / "eval" / "policy").mkdir(parents=True)
     runs.write_csv(tmp_path / "eval" / "policy" / "stage2_overall.csv", rows, list(rows[0]))

@@ -206,6 +206,17 @@ def test_export_numpy_policy_matches_jax(full_run: Path, root: Path, capsys):
     assert policy_io.same_export(full_run / "policy", root / "exported")
 
 
+def test_export_engine_mujoco_runs_sim_to_sim_check(full_run: Path, capsys):
+    pytest.importorskip("exojax.eval.run", reason="the eval stream's evaluate_run is not there yet")
+    assert cli.main(["export", str(full_run), "--engine", "mujoco"]) == 0
+    out = capsys.readouterr().out
+    assert "policy unchanged" in out and "evaluated" in out and "stage 1" in out
+    rows = runs.read_csv(full_run / "eval" / "policy-mujoco" / "stage1_overall.csv")
+    assert [r["joint"] for r in rows] == ["hip", "knee", "ankle"]
+    assert all(math.isfinite(float(r["mae_deg_mean"])) for r in rows)
+    assert int(rows[0]["episodes"]) == 5 * 2  # 5 speed classes x tiny.toml's 2 scales x 1 repetition
+
+
 def test_sweep_rejects_structural_grid_keys(capsys):
     assert cli.main(["sweep", "--config", str(TINY), "--seeds", "0-1", "--grid", "agent.batch_size=8,16"]) == 2
     err = capsys.readouterr().err

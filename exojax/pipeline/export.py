@@ -67,7 +67,26 @@ def run(args: argparse.Namespace) -> int:
             return 0
         result = evaluate_run(run_dir, stages=stages, controller="policy", engine=args.engine)
         print(f"evaluated {run_dir} with {args.engine}: {summarize(result)}")
+        if args.engine == "mujoco":
+            print(sim_to_sim(run_dir, stages, result))
     return 0
+
+
+def sim_to_sim(run_dir: Path, stages: tuple[int, ...], result: object) -> str:
+    """MAE per joint, MJX vs native MuJoCo, where both evaluations of RUN/policy exist."""
+    from exojax.pipeline.sweep import eval_overall
+
+    lines = []
+    for s in stages:
+        native = eval_overall(result, run_dir, s, folder="policy-mujoco") or {}
+        mjx = eval_overall(None, run_dir, s, folder="policy")
+        if mjx is None:
+            lines.append(f"stage {s}: no MJX evaluation in {run_dir / 'eval' / 'policy'} to compare with "
+                         f"(run `exojax evaluate {run_dir} --stage {s}`)")
+            continue
+        parts = [f"{j} {mjx[j]:.2f} / {native[j]:.2f}" for j in mjx if j in native]
+        lines.append(f"stage {s} MAE deg, MJX / MuJoCo: " + ", ".join(parts))
+    return "\n".join(lines)
 
 
 def summarize(result: object) -> str:

@@ -117,22 +117,23 @@ def members_of(seeds: Sequence[int], grid: Sequence[tuple[str, Sequence[float]]]
     return out
 
 
-def eval_overall(result: Any, member_dir: Path, stage: int) -> dict[str, float] | None:
+def eval_overall(result: Any, member_dir: Path, stage: int, folder: str = "policy") -> dict[str, float] | None:
     """{joint: MAE deg} of a member's stage `stage` overall table, or None.
 
-    Read from evaluate_run's result when it carries the overall rows ({"stage1": {"overall":
-    rows}} or {1: {...}}), else from the CSV the eval stream writes
-    (`eval/policy/stage<s>_overall.csv`, columns joint, mae_deg_mean, ...).
+    Read from evaluate_run's result ({"stages": {1: {"overall": rows, ...}}}, rows with joint
+    and mae_deg_mean), else from the CSV it writes (`eval/<folder>/stage<s>_overall.csv`; folder
+    "policy" for MJX, "policy-mujoco" for native MuJoCo).
     """
     rows = None
     if isinstance(result, dict):
-        for key in (f"stage{stage}", stage, str(stage)):
-            part = result.get(key)
+        stages = result.get("stages") if isinstance(result.get("stages"), dict) else result
+        for key in (stage, str(stage), f"stage{stage}"):
+            part = stages.get(key)
             if isinstance(part, dict) and isinstance(part.get("overall"), list):
                 rows = part["overall"]
                 break
     if rows is None:
-        path = member_dir / "eval" / "policy" / f"stage{stage}_overall.csv"
+        path = member_dir / "eval" / folder / f"stage{stage}_overall.csv"
         if not path.is_file():
             return None
         from exojax.pipeline.runs import read_csv

@@ -186,11 +186,14 @@ def run_session(run_dir: Path, cfg: ExperimentConfig, *, resume: bool, require_c
     done_iters = int(np.asarray(jax.device_get(state.iteration)).reshape(-1)[0])
     elapsed_before = float(rows[-1]["elapsed_s"]) if rows else 0.0
 
-    chunk = ddpg.make_train_chunk(env, cfg.agent, n)
-    fn, compile_s = compile_chunk(chunk, state)
-    log(f"compiled: env reset + init {init_s:.1f} s, train chunk ({n} iterations x {cfg.agent.num_envs} envs, "
-        f"{cfg.agent.updates_per_iteration} updates each) {compile_s:.1f} s; compile time is kept out of the "
-        "steps/s figures")
+    if done_iters < total_iters:
+        fn, compile_s = compile_chunk(ddpg.make_train_chunk(env, cfg.agent, n), state)
+        log(f"compiled: env reset + init {init_s:.1f} s, train chunk ({n} iterations x {cfg.agent.num_envs} envs, "
+            f"{cfg.agent.updates_per_iteration} updates each) {compile_s:.1f} s; compile time is kept out of the "
+            "steps/s figures")
+    else:  # nothing left to train (a finished run continued): no chunk to compile
+        fn, compile_s = None, 0.0
+        log(f"training already complete ({total_steps:,d} env steps)")
     prog = Progress(progress or cfg.train.progress, total_steps, done_iters * cfg.agent.num_envs, log)
     chunks_run, train_s = 0, 0.0
     first_row = True
@@ -227,8 +230,9 @@ def run_session(run_dir: Path, cfg: ExperimentConfig, *, resume: bool, require_c
     prog.close()
     complete = done_iters >= total_iters
     rate = chunks_run * n * cfg.agent.num_envs / train_s if train_s > 0 else math.nan
-    log(f"session: {chunks_run} chunks, {chunks_run * n * cfg.agent.num_envs:,d} env steps in {train_s:.1f} s "
-        f"({rate:,.0f} env steps/s) + compile {init_s + (compile_s if math.isfinite(compile_s) else 0):.1f} s")
+    if chunks_run:
+        log(f"session: {chunks_run} chunks, {chunks_run * n * cfg.agent.num_envs:,d} env steps in {train_s:.1f} s "
+            f"({rate:,.0f} env steps/s) + compile {init_s + (compile_s if math.isfinite(compile_s) else 0):.1f} s")
     if complete:
         params = ddpg.unreplicate(state.params)
         env_steps = int(np.asarray(jax.device_get(state.env_steps)).reshape(-1)[0])
