@@ -37,11 +37,11 @@ NAMES = ("zero", "pd", "computed-torque", "policy")
 # search in `exojax.eval.tune` (docs/results/baselines/pd_grid.csv has every grid point).
 PD_KP = (2400.0, 2400.0, 2400.0)
 PD_KD = (10.0, 10.0, 10.0)
-# Computed-torque feedback per joint: qacc_ref = qdd_des + kp e + kd e_dot, kp in 1/s^2,
-# kd in 1/s (critically damped, natural frequency wn: kp = wn^2, kd = 2 wn), from the same
-# search on the training patterns.
+# Computed-torque feedback per joint: qacc_ref = qdd_des + kp e + kd e_dot with kp = wn^2
+# (1/s^2) and kd = 2 zeta wn (1/s), from the same search on the training patterns.
 CT_WN = (40.0, 40.0, 40.0)
-CT_LOOKAHEAD = 0.0  # control steps
+CT_ZETA = (1.0, 1.0, 1.0)
+CT_LOOKAHEAD = 0.5  # control steps: the desired state at the middle of the held-torque step
 
 
 @dataclass(frozen=True)
@@ -87,7 +87,8 @@ def pd(env, kp=PD_KP, kd=PD_KD) -> Controller:
     return Controller("pd", fn, {"kp": _per_action(env, kp), "kd": _per_action(env, kd)})
 
 
-def computed_torque(env, wn=CT_WN, *, zeta: float = 1.0, lookahead: float = CT_LOOKAHEAD, probe_nm: float = 10.0) -> Controller:
+def computed_torque(env, wn=CT_WN, zeta=CT_ZETA, *, lookahead: float = CT_LOOKAHEAD,
+                    probe_nm: float = 10.0) -> Controller:
     """Computed torque: the exo torque that gives the desired joint accelerations, on the simulator's own model.
 
     Reference: qacc_ref = qdd_des + kp (q_des - q) + kd (qd_des - qd) on the tracked joints
@@ -119,7 +120,7 @@ def computed_torque(env, wn=CT_WN, *, zeta: float = 1.0, lookahead: float = CT_L
     probes = jnp.concatenate([jnp.zeros((1, n)), probe_nm * jnp.eye(n)])  # (n + 1, n) applied torques
     dt = float(env.dt)
     wn_a = _per_action(env, wn)
-    params = {"kp": wn_a**2, "kd": 2.0 * zeta * wn_a, "lookahead": jnp.asarray(lookahead, jnp.float32)}
+    params = {"kp": wn_a**2, "kd": 2.0 * _per_action(env, zeta) * wn_a, "lookahead": jnp.asarray(lookahead, jnp.float32)}
 
     def fn(params, obs, state):
         d = state.pipeline_state

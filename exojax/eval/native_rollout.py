@@ -38,7 +38,7 @@ def pd(env: NativeExoGaitEnv, kp=C.PD_KP, kd=C.PD_KD) -> NativeController:
     return lambda obs, _env: np.clip((kp_a * obs[i_err] - kd_a * obs[i_vel]) / limit, -1.0, 1.0)
 
 
-def computed_torque(env: NativeExoGaitEnv, wn=C.CT_WN, *, zeta: float = 1.0, lookahead: float = C.CT_LOOKAHEAD,
+def computed_torque(env: NativeExoGaitEnv, wn=C.CT_WN, zeta=C.CT_ZETA, *, lookahead: float = C.CT_LOOKAHEAD,
                     probe_nm: float = 10.0) -> NativeController:
     """numpy twin of `controllers.computed_torque` (see there for the law)."""
     sides = env.config.actuated_sides
@@ -46,7 +46,7 @@ def computed_torque(env: NativeExoGaitEnv, wn=C.CT_WN, *, zeta: float = 1.0, loo
     v_idx = np.concatenate([env.model.qvel_joint[s] for s in sides])
     n = len(v_idx)
     wn_a = np.tile(np.asarray(wn, np.float64), len(sides))
-    kp, kd = wn_a**2, 2.0 * zeta * wn_a
+    kp, kd = wn_a**2, 2.0 * np.tile(np.asarray(zeta, np.float64), len(sides)) * wn_a
     scratch = mujoco.MjData(env.mj_model)
     limit = env.config.torque_limit
 
@@ -98,12 +98,15 @@ def make(name: str, env: NativeExoGaitEnv, *, policy_dir: str | Path | None = No
 
 
 def run_protocol_native(env: NativeExoGaitEnv, protocol: Protocol, controller: NativeController, *,
-                        seed: int) -> RolloutResult:
-    """All episodes of `protocol` in native MuJoCo, one after another (deterministic)."""
+                        seed: int, key_offset: int = 0) -> RolloutResult:
+    """All episodes of `protocol` in native MuJoCo, one after another (deterministic).
+
+    Episode i starts from the MJX rollout's reset noise of episode `key_offset + i`.
+    """
     if list(env.desired_set.names) != list(protocol.patterns.names):
         raise ValueError("the native env's desired set is not the protocol's pattern set")
     n = len(protocol)
-    keys = episode_keys(seed, n)
+    keys = episode_keys(seed, key_offset + n)[key_offset:]
     names = [e["name"] for e in env.observation_layout]
     sides = env.config.actuated_sides
     i_ang = np.asarray([names.index(f"{j}_{s}.angle") for s in sides for j in JOINTS])

@@ -25,10 +25,11 @@ from pathlib import Path
 import numpy as np
 
 TUNE_SEED = 20240611
-PD_KP_GRID = (600.0, 1200.0, 2400.0, 4800.0)  # N m / rad
+PD_KP_GRID = (1200.0, 2400.0, 4800.0, 9600.0, 19200.0)  # N m / rad
 PD_KD_GRID = (5.0, 10.0, 20.0, 40.0)  # N m s / rad
-CT_WN_GRID = (40.0, 60.0, 80.0, 100.0, 120.0)  # rad/s, critically damped
-CT_LOOKAHEAD_GRID = (0.0, 0.5)  # control steps
+CT_WN_GRID = (80.0, 110.0, 140.0, 170.0)  # rad/s
+CT_ZETA_GRID = (0.35, 0.5, 0.7)  # damping ratio
+CT_LOOKAHEAD = 0.5  # control steps: half the zero-order hold (a native pre-check had 0.5 >= 0 and 1)
 TUNE_SCALES = (0.5, 0.85, 1.2)
 
 
@@ -55,9 +56,11 @@ def grid_search(env, controller: str, *, seed: int = TUNE_SEED, scales=TUNE_SCAL
         ctrl = C.pd(env)
         per_point = [{"kp": np.full(3, g["kp"], np.float32), "kd": np.full(3, g["kd"], np.float32)} for g in grid]
     elif controller == "computed-torque":
-        grid = grid or [{"wn": wn, "lookahead": la} for wn, la in itertools.product(CT_WN_GRID, CT_LOOKAHEAD_GRID)]
+        grid = grid or [{"wn": wn, "zeta": z, "lookahead": CT_LOOKAHEAD}
+                        for wn, z in itertools.product(CT_WN_GRID, CT_ZETA_GRID)]
         ctrl = C.computed_torque(env)
-        per_point = [{"kp": np.full(3, g["wn"] ** 2, np.float32), "kd": np.full(3, 2.0 * g["wn"], np.float32),
+        per_point = [{"kp": np.full(3, g["wn"] ** 2, np.float32),
+                      "kd": np.full(3, 2.0 * g["zeta"] * g["wn"], np.float32),
                       "lookahead": np.float32(g["lookahead"])} for g in grid]
     else:
         raise ValueError(f"controller {controller!r}: the search covers 'pd' and 'computed-torque'")
