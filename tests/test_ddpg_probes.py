@@ -39,12 +39,6 @@ def test_constant_reward_bootstraps_truncation_not_termination(kind, expected):
         assert last["terminations"] == last["episodes"] > 0 and last["truncations"] == 0
 
 
-def test_observation_dependent_reward():
-    _, q, _ = _fit("obs_reward")
-    obs = np.linspace(-0.9, 0.9, 7)[:, None]
-    np.testing.assert_allclose(q(obs, np.zeros((7, 1))), obs[:, 0], atol=0.05)
-
-
 def test_action_dependent_reward_finds_optimal_action():
     _, q, pi = _fit("action_reward")
     obs = np.stack([np.linspace(-0.9, 0.9, 7), np.zeros(7)], axis=1)
@@ -54,7 +48,8 @@ def test_action_dependent_reward_finds_optimal_action():
 
 
 def test_one_and_two_devices_agree_statistically():
-    """Same config on 1 and on 2 devices: different RNG streams, same learned answer."""
+    """Observation-dependent reward Q(s) = s, learned on 1 and on 2 devices: different RNG
+    streams (so not bitwise), same learned answer (the documented statistical check)."""
     assert jax.device_count() >= 2, "tests/conftest.py should give 2 host devices"
     obs = np.linspace(-0.9, 0.9, 7)[:, None]
     answers = []

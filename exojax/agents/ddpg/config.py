@@ -21,11 +21,12 @@ class Config:
     (`TrainState.hparams`), so a sweep can vmap over them in one compiled program.
     """
 
-    # Networks. Paper: 3 hidden ReLU layers, widths unstated. 256 wide is the common DDPG/TD3
-    # size (Fujimoto 2018 uses 400-300 / 256-256) and costs ~1.6x a 128-wide update on a CPU
-    # (see exojax/bench/agent.py).
-    actor_hidden: tuple[int, ...] = (256, 256, 256)
-    critic_hidden: tuple[int, ...] = (256, 256, 256)
+    # Networks. Paper: 3 hidden ReLU layers, widths unstated. On a CPU the gradient updates set
+    # the pace and their cost grows ~quadratically with width: 3 x 256 ran 41-67 updates/s vs
+    # 3 x 64 280-550 (batch 256, exojax/bench/agent.py). 128 is the middle ground, ample for a
+    # ~30-number observation and 3-6 actions; use (256, 256, 256) on a GPU.
+    actor_hidden: tuple[int, ...] = (128, 128, 128)
+    critic_hidden: tuple[int, ...] = (128, 128, 128)
     # Optimisation (paper values).
     actor_lr: float = 1e-3
     critic_lr: float = 1e-3

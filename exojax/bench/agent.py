@@ -1,0 +1,151 @@
+"""Benchmark of the DDPG learner: updates/s and env steps/s after compile, plus compile time.
+
+Grid: actor/critic widths (3 hidden layers) x batch size x UTD (1 env / 16 envs / 128 envs,
+one gradient update per iteration = UTD 1, 1/16, 1/128) on two tasks:
+`pendulum` (gym Pendulum-v1 dynamics written in pure JAX with the brax interface, below) and
+`mjx_pendulum` (brax's inverted_pendulum on the MJX backend). Prints a Markdown table.
+Reference (measurements.md, one core, 256x256, batch 256, Pendulum): rejax TD3 235 env
+steps/s at UTD 1 and 3,045 at 16 envs UTD 1/16; sbx DDPG 160 / 2,282; SB3 DDPG 103 / 1,430.
+
+    python -m exojax.bench.agent [--tasks pendulum mjx_pendulum] [--widths 64 256]
+        [--batches 32 256] [--envs 1 16 128] [--devices 1] [--iterations 200]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from typing import Any
+
+HELP = "benchmark the DDPG learner (updates/s, env steps/s, compile time)"
+
+
+def make_pendulum_env() -> Any:
+    """Gym Pendulum-v1 (swing-up, torque <= 2, 200-step time limit) as a brax Env in pure JAX."""
+    import jax
+    import jax.numpy as jnp
+    from brax.envs.base import Env, State
+
+    class Pendulum(Env):
+        max_speed, max_torque, dt, g, m, length, horizon = 8.0, 2.0, 0.05, 10.0, 1.0, 1.0, 200
+
+        def _obs(self, th: jax.Array, thdot: jax.Array) -> jax.Array:
+            return jnp.stack([jnp.cos(th), jnp.sin(th), thdot])
+
+        def reset(self, rng: jax.Array) -> State:
+            k1, k2, k3 = jax.random.split(rng, 3)
+            th = jax.random.uniform(k1, (), minval=-jnp.pi, maxval=jnp.pi)
+            thdot = jax.random.uniform(k2, (), minval=-1.0, maxval=1.0)
+            z = jnp.zeros(())
+            info = {"rng": k3, "steps": z, "truncation": z, "th": th, "thdot": thdot}
+            return State(None, self._obs(th, thdot), z, z, {"cost": z}, info)
+
+        def step(self, state: State, action: jax.Array) -> State:
+            th, thdot = state.info["th"], state.info["thdot"]
+            u = jnp.clip(action[0], -1.0, 1.0) * self.max_torque
+            ang = (th + jnp.pi) % (2 * jnp.pi) - jnp.pi
+            cost = ang ** 2 + 0.1 * thdot ** 2 + 0.001 * u ** 2
+            thdot = jnp.clip(thdot + (3 * self.g / (2 * self.length) * jnp.sin(th)
+                                      + 3.0 / (self.m * self.length ** 2) * u) * self.dt,
+                             -self.max_speed, self.max_speed)
+            th = th + thdot * self.dt
+            steps = state.info["steps"] + 1
+            trunc = jnp.where(steps >= self.horizon, 1.0, 0.0)
+            info = {**state.info, "steps": steps, "truncation": trunc, "th": th, "thdot": thdot}
+            return state.replace(obs=self._obs(th, thdot), reward=-cost, done=trunc, metrics={"cost": cost},
+                                 info=info)
+
+        observation_size = property(lambda self: 3)
+        action_size = property(lambda self: 1)
+        backend = property(lambda self: "jax")
+
+    return Pendulum()
+
+
+def make_task(name: str) -> Any:
+    """The env of a benchmark task name."""
+    if name == "pendulum":
+        return make_pendulum_env()
+    if name == "mjx_pendulum":
+        from brax.envs import get_environment
+
+        from exojax.sim.wrappers import wrap_for_training
+
+        return wrap_for_training(get_environment("inverted_pendulum", backend="mjx"), episode_length=1000)
+    raise ValueError(f"unknown task {name!r}; known: pendulum, mjx_pendulum")
+
+
+def bench_one(env: Any, width: int, batch: int, envs: int, devices: list, iterations: int) -> dict[str, float]:
+    """Compile time and steady-state rates of one setting (one update per iteration)."""
+    import jax
+
+    from exojax.agents import ddpg
+
+    n_dev = len(devices)
+    num_envs = max(envs, n_dev)
+    cfg = ddpg.Config(actor_hidden=(width,) * 3, critic_hidden=(width,) * 3, num_envs=num_envs,
+                      updates_per_iteration=1, batch_size=batch, buffer_size=100_000 // n_dev * n_dev,
+                      warmup_steps=0)
+    chunk = ddpg.make_train_chunk(env, cfg, iterations, devices=devices)
+    state = ddpg.init(env, cfg, 0, devices=devices)
+    jax.block_until_ready(state)
+    t0 = time.perf_counter()
+    state, m = chunk(state)  # compile + run
+    jax.block_until_ready(m)
+    first = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    state, m = chunk(state)  # same shapes: no retrace, steady state
+    jax.block_until_ready(m)
+    dt = time.perf_counter() - t0
+    iters = iterations
+    return {"compile_s": first - dt, "env_steps_per_s": iters * num_envs / dt,
+            "updates_per_s": iters / dt, "utd": cfg.utd, "num_envs": num_envs}
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of the agent benchmark."""
+    parser.add_argument("--tasks", nargs="+", default=["pendulum", "mjx_pendulum"])
+    parser.add_argument("--widths", nargs="+", type=int, default=[64, 256])
+    parser.add_argument("--batches", nargs="+", type=int, default=[32, 256])
+    parser.add_argument("--envs", nargs="+", type=int, default=[1, 16, 128], help="envs per iteration (UTD = 1/envs)")
+    parser.add_argument("--devices", type=int, default=1, help="XLA devices to split envs/batch over")
+    parser.add_argument("--iterations", type=int, default=200, help="iterations per timed chunk")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the grid and print a Markdown table."""
+    import jax
+
+    devices = jax.devices()[: args.devices]
+    if len(devices) < args.devices:
+        raise ValueError(f"--devices {args.devices}: only {len(devices)} XLA devices "
+                         "(set --xla_force_host_platform_device_count before jax starts)")
+    print(f"jax {jax.__version__}, {len(devices)} x {devices[0].platform} device(s); "
+          "3 hidden layers per network, 1 update per iteration", flush=True)
+    print("| task | width | batch | envs | UTD | env steps/s | updates/s | compile s |")
+    print("|---|---|---|---|---|---|---|---|")
+    for task in args.tasks:
+        env = make_task(task)
+        for width in args.widths:
+            for batch in args.batches:
+                for envs in args.envs:
+                    r = bench_one(env, width, batch, envs, devices, args.iterations)
+                    utd = "1" if r["num_envs"] == 1 else f"1/{r['num_envs']}"
+                    print(f"| {task} | {width} | {batch} | {r['num_envs']} | {utd} | {r['env_steps_per_s']:,.0f} | "
+                          f"{r['updates_per_s']:,.0f} | {r['compile_s']:.1f} |", flush=True)
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command-line entry point (the bench CLI dispatches here)."""
+    parser = argparse.ArgumentParser(prog="exojax bench agent", description=HELP)
+    add_arguments(parser)
+    return run(parser.parse_args(argv))
+
+
+if __name__ == "__main__":
+    from exojax.devices import configure_host_devices
+
+    configure_host_devices()
+    sys.exit(main())
