@@ -35,7 +35,10 @@ def _manager(directory: Path, keep: int | None = None, create: bool = False) -> 
 
 
 def _leaves(tree: Any) -> dict[str, np.ndarray]:
-    return {f"{i:05d}": np.asarray(x) for i, x in enumerate(jax.tree.leaves(jax.device_get(tree)))}
+    # Zero-size leaves (e.g. MJX contact arrays of a model without contacts) are left out:
+    # orbax cannot write them, and the template restores them exactly.
+    leaves = [np.asarray(x) for x in jax.tree.leaves(jax.device_get(tree))]
+    return {f"{i:05d}": x for i, x in enumerate(leaves) if x.size > 0}
 
 
 def latest_step(directory: str | Path) -> int | None:
@@ -105,11 +108,15 @@ def restore(directory: str | Path, template: TrainState, *, step: int | None = N
 
 def _fill(template: Any, saved: dict[str, Any], where: Path, part: str) -> Any:
     leaves, treedef = jax.tree.flatten(template)
-    if len(saved) != len(leaves):
+    needed = [i for i, t in enumerate(leaves) if np.prod(t.shape) > 0]
+    if sorted(saved) != [f"{i:05d}" for i in needed]:
         raise ValueError(f"checkpoint {where}: {part} has {len(saved)} arrays, this train state needs "
-                         f"{len(leaves)} (different env, config or code version?)")
+                         f"{len(needed)} (different env, config or code version?)")
     out = []
     for i, t in enumerate(leaves):
+        if np.prod(t.shape) == 0:
+            out.append(t)
+            continue
         v = np.asarray(saved[f"{i:05d}"])
         if v.shape != t.shape or v.dtype != t.dtype:
             raise ValueError(f"checkpoint {where}: {part} array {i} is {v.dtype}{list(v.shape)}, expected "
