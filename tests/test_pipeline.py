@@ -131,6 +131,10 @@ def test_refuses_to_overwrite(full_run: Path, root: Path, capsys):
     err = capsys.readouterr().err
     assert "different run" in err and "agent.actor_lr: 0.001 -> 0.0003" in err and str(full_run) in err
     assert (full_run / runs.CONFIG).read_text() == before
+    odd = root / "odd"
+    assert _train("--config", str(TINY), "--set", "agent.num_envs=3", "--out", str(odd)) == 2
+    assert "agent.num_envs = 3 must be a multiple of the 2 XLA devices" in capsys.readouterr().err
+    assert not odd.exists()  # refused before any folder is made
     other = root / "other"
     other.mkdir()
     (other / "data.csv").write_text("x\n")

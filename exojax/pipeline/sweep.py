@@ -208,6 +208,9 @@ def run(args: argparse.Namespace) -> int:
     grid = parse_grid(args.grid, cfg.agent)
     stages = export_cli.parse_stages(args.stages)
     members = members_of(seeds, grid)
+    from exojax.pipeline.trainer import check_devices
+
+    check_devices(cfg)
     out = args.out if args.out is not None else Path("runs") / f"{cfg.name}-sweep-{runs.timestamp()}"
     if out.exists() and (not out.is_dir() or any(out.iterdir())):
         raise runs.RunFolderError(f"--out {out} exists and is not empty; a sweep needs a new or empty folder "

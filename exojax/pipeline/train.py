@@ -35,7 +35,7 @@ def run(args: argparse.Namespace) -> int:
     from exojax import __version__
     from exojax.experiment import load_experiment
     from exojax.pipeline import runs
-    from exojax.pipeline.trainer import enable_compile_cache, run_session
+    from exojax.pipeline.trainer import check_devices, enable_compile_cache, run_session
 
     if args.stop_after is not None and args.stop_after < 1:
         raise ValueError(f"--stop-after {args.stop_after}: must be >= 1")
@@ -50,6 +50,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         overrides = list(args.set) + ([f"seed={args.seed}"] if args.seed is not None else [])
         cfg = load_experiment(args.config, overrides).replace(exojax_version=__version__)
+        check_devices(cfg)
         run_dir, resume = runs.claim_run_dir(cfg, args.out)
         require = False
         if resume:

@@ -97,6 +97,19 @@ def enable_compile_cache() -> None:
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 2.0)
 
 
+def check_devices(cfg: ExperimentConfig) -> int:
+    """The XLA device count, after checking the batch sizes split evenly over it (before any folder is made)."""
+    import jax
+
+    n = jax.device_count()
+    for name in ("num_envs", "batch_size", "buffer_size"):
+        v = getattr(cfg.agent, name)
+        if v % n:
+            raise ValueError(f"agent.{name} = {v} must be a multiple of the {n} XLA devices the batch is split "
+                             f"over (change it, or set EXOJAX_HOST_DEVICES to a divisor)")
+    return n
+
+
 def plan(cfg: ExperimentConfig) -> tuple[int, int]:
     """(total iterations, iterations per chunk): num_env_steps rounded up to whole chunks.
 
