@@ -76,7 +76,8 @@ def make_task(name: str) -> Any:
     raise ValueError(f"unknown task {name!r}; known: pendulum, mjx_pendulum")
 
 
-def bench_one(env: Any, width: int, batch: int, envs: int, devices: list, iterations: int) -> dict[str, float]:
+def bench_one(env: Any, width: int, batch: int, envs: int, devices: list, iterations: int,
+              layers: int = 3) -> dict[str, float]:
     """Compile time and steady-state rates of one setting (one update per iteration)."""
     import jax
 
@@ -84,7 +85,7 @@ def bench_one(env: Any, width: int, batch: int, envs: int, devices: list, iterat
 
     n_dev = len(devices)
     num_envs = max(envs, n_dev)
-    cfg = ddpg.Config(actor_hidden=(width,) * 3, critic_hidden=(width,) * 3, num_envs=num_envs,
+    cfg = ddpg.Config(actor_hidden=(width,) * layers, critic_hidden=(width,) * layers, num_envs=num_envs,
                       updates_per_iteration=1, batch_size=batch, buffer_size=100_000 // n_dev * n_dev,
                       warmup_steps=0)
     chunk = ddpg.make_train_chunk(env, cfg, iterations, devices=devices)
@@ -111,37 +112,51 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--envs", nargs="+", type=int, default=[1, 16, 128], help="envs per iteration (UTD = 1/envs)")
     parser.add_argument("--devices", type=int, default=1, help="XLA devices to split envs/batch over")
     parser.add_argument("--iterations", type=int, default=200, help="iterations per timed chunk")
+    parser.add_argument("--layers", type=int, default=3,
+                        help="hidden layers per network (3 = the paper; 2 = the reference libraries' 256x256)")
 
 
-def run(args: argparse.Namespace) -> int:
-    """Run the grid and print a Markdown table."""
+def run(quick: bool = False, timeout: float = 240.0, log=print) -> str:
+    """`exojax bench agent` section: the grid (a small one with quick) as a Markdown report."""
+    argv = ["--tasks", "pendulum", "--widths", "256", "--batches", "256", "--envs", "1", "16"] if quick else []
+    parser = argparse.ArgumentParser()
+    add_arguments(parser)
+    return run_grid(parser.parse_args(argv), log=log)
+
+
+def run_grid(args: argparse.Namespace, log=print) -> str:
+    """Run the grid; log and return a Markdown table."""
     import jax
 
     devices = jax.devices()[: args.devices]
     if len(devices) < args.devices:
         raise ValueError(f"--devices {args.devices}: only {len(devices)} XLA devices "
                          "(set --xla_force_host_platform_device_count before jax starts)")
-    print(f"jax {jax.__version__}, {len(devices)} x {devices[0].platform} device(s); "
-          "3 hidden layers per network, 1 update per iteration", flush=True)
-    print("| task | width | batch | envs | UTD | env steps/s | updates/s | compile s |")
-    print("|---|---|---|---|---|---|---|---|")
+    lines = [f"## Agent: DDPG updates/s and env steps/s (jax {jax.__version__}, {len(devices)} x "
+             f"{devices[0].platform} device(s); {args.layers} hidden layers per network, 1 update per iteration)",
+             "", "| task | width | batch | envs | UTD | env steps/s | updates/s | compile s |",
+             "|---|---|---|---|---|---|---|---|"]
+    log("\n".join(lines))
     for task in args.tasks:
         env = make_task(task)
         for width in args.widths:
             for batch in args.batches:
                 for envs in args.envs:
-                    r = bench_one(env, width, batch, envs, devices, args.iterations)
+                    r = bench_one(env, width, batch, envs, devices, args.iterations, args.layers)
                     utd = "1" if r["num_envs"] == 1 else f"1/{r['num_envs']}"
-                    print(f"| {task} | {width} | {batch} | {r['num_envs']} | {utd} | {r['env_steps_per_s']:,.0f} | "
-                          f"{r['updates_per_s']:,.0f} | {r['compile_s']:.1f} |", flush=True)
-    return 0
+                    row = (f"| {task} | {width} | {batch} | {r['num_envs']} | {utd} | {r['env_steps_per_s']:,.0f} | "
+                           f"{r['updates_per_s']:,.0f} | {r['compile_s']:.1f} |")
+                    lines.append(row)
+                    log(row)
+    return "\n".join(lines)
 
 
 def main(argv: list[str] | None = None) -> int:
     """Command-line entry point (the bench CLI dispatches here)."""
     parser = argparse.ArgumentParser(prog="exojax bench agent", description=HELP)
     add_arguments(parser)
-    return run(parser.parse_args(argv))
+    run_grid(parser.parse_args(argv))
+    return 0
 
 
 if __name__ == "__main__":
