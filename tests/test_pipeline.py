@@ -22,7 +22,6 @@ from exojax import policy as np_policy
 from exojax.experiment import load_experiment, make_env
 from exojax.pipeline import metrics as mlib
 from exojax.pipeline import policy_io, runs
-from exojax.pipeline.checkpoints import restore
 
 REPO = Path(__file__).resolve().parents[1]
 TINY = REPO / "experiments" / "tiny.toml"
@@ -64,7 +63,7 @@ def _ckpt_arrays(run_dir: Path) -> list[np.ndarray]:
     from exojax.agents import ddpg
 
     template = jax.eval_shape(lambda: ddpg.init(env, cfg.agent, cfg.seed))
-    state, _ = restore(run_dir / runs.CHECKPOINTS, template)
+    state, _ = ddpg.restore(run_dir / runs.CHECKPOINTS, template)
     return [np.asarray(x) for x in jax.tree.leaves(state) if isinstance(x, jax.Array)]
 
 

@@ -3,7 +3,6 @@
 - `runs`: run-folder layout, creation rules (never overwrite), locking, run.json, CSV files.
 - `metrics`: the metrics.csv columns and progress lines.
 - `trainer`: one training session (fused chunks, metrics rows, checkpoints, export).
-- `checkpoints`: ddpg.save / restore of a run's TrainState (zero-size MJX leaves handled).
 - `policy_io`: the run's policy export (manifest fields from the env), comparison, restore.
 - `train`, `export`, `sweep`: the CLI subcommand modules (jax imported inside `run`).
 """

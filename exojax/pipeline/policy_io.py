@@ -102,14 +102,13 @@ def restore_params(cfg: ExperimentConfig, env: Any, checkpoint_dir: str | Path) 
     import jax
 
     from exojax.agents import ddpg
-    from exojax.pipeline import checkpoints
 
     checkpoint_dir = Path(checkpoint_dir)
     if ddpg.latest_step(checkpoint_dir) is None:
         raise FileNotFoundError(f"no checkpoint in {checkpoint_dir} (was the run trained past its first "
                                 "checkpoint?)")
     template = jax.eval_shape(lambda: ddpg.init(env, cfg.agent, cfg.seed))
-    state, _ = checkpoints.restore(checkpoint_dir, template)
+    state, _ = ddpg.restore(checkpoint_dir, template)
     iteration = int(np.asarray(state.iteration).reshape(-1)[0])
     env_steps = int(np.asarray(state.env_steps).reshape(-1)[0])
     return ddpg.unreplicate(state.params), iteration, env_steps

@@ -231,7 +231,7 @@ def _run_sweep(out: Path, cfg: Any, seeds: list[int], grid: list[tuple[str, list
     from exojax.agents import ddpg
     from exojax.experiment import make_env, save_resolved, tracked_joints
     from exojax.pipeline import metrics as mlib
-    from exojax.pipeline import checkpoints, policy_io, runs
+    from exojax.pipeline import policy_io, runs
     from exojax.pipeline.export import load_evaluate_run
     from exojax.pipeline.trainer import Progress, RunLog, compile_chunk, plan
 
@@ -299,7 +299,7 @@ def _run_sweep(out: Path, cfg: Any, seeds: list[int], grid: list[tuple[str, list
     step = done
     for i, (mc, d) in enumerate(zip(member_cfgs, dirs)):
         mstate = jax.tree.map(lambda x: x[:, i], state)  # (devices, ...) layout of a single run
-        checkpoints.save(d / runs.CHECKPOINTS, mstate, config=mc.agent, metrics=histories[i],
+        ddpg.save(d / runs.CHECKPOINTS, mstate, config=mc.agent, metrics=histories[i],
                   keep=cfg.train.keep_checkpoints, save_buffer=cfg.train.save_buffer)
         params = ddpg.unreplicate(mstate.params)
         env_steps = int(np.asarray(jax.device_get(mstate.env_steps)).reshape(-1)[0])

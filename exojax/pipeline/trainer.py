@@ -21,7 +21,6 @@ from typing import Any, Callable, TextIO
 from exojax import __version__
 from exojax.config import to_dict
 from exojax.experiment import ExperimentConfig, make_env, save_resolved, tracked_joints
-from exojax.pipeline import checkpoints
 from exojax.pipeline import metrics as mlib
 from exojax.pipeline import policy_io
 from exojax.pipeline import runs
@@ -186,7 +185,7 @@ def run_session(run_dir: Path, cfg: ExperimentConfig, *, resume: bool, require_c
     rows: list[dict[str, Any]] = []
     if have_ckpt:
         step = ddpg.latest_step(ckdir)
-        state, meta = checkpoints.restore(ckdir, state)
+        state, meta = ddpg.restore(ckdir, state)
         if meta.get("config") is not None and meta["config"] != to_dict(cfg.agent):
             raise ValueError(f"checkpoint {ckdir / str(step)} was written with another agent config than "
                              f"{run_dir / runs.CONFIG}")
@@ -231,7 +230,7 @@ def run_session(run_dir: Path, cfg: ExperimentConfig, *, resume: bool, require_c
                         f"{row['env_steps_per_s']:,.0f} steps/s return {row['episode_return']:.1f}")
             last = done_iters >= total_iters or (stop_after is not None and chunks_run >= stop_after)
             if chunk_no % cfg.train.checkpoint_every == 0 or last:
-                checkpoints.save(ckdir, state, config=cfg.agent, metrics=rows, keep=cfg.train.keep_checkpoints,
+                ddpg.save(ckdir, state, config=cfg.agent, metrics=rows, keep=cfg.train.keep_checkpoints,
                           save_buffer=cfg.train.save_buffer)
     except KeyboardInterrupt:
         prog.close()
