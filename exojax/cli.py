@@ -10,7 +10,7 @@ import argparse
 import importlib
 import sys
 
-from exojax.devices import configure_host_devices
+from exojax.devices import configure_host_devices, quiet_mjx_import
 
 # name -> module implementing it. Later issues add train / evaluate / export / sweep.
 COMMANDS: dict[str, str] = {
@@ -51,6 +51,8 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the `exojax` console script."""
     configure_host_devices()
     args = build_parser().parse_args(argv)
+    if args.command not in ("data",):
+        quiet_mjx_import()
     try:
         return int(args._run(args) or 0)
     except (ValueError, FileNotFoundError, FileExistsError) as err:

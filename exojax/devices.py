@@ -21,3 +21,13 @@ def configure_host_devices(count: int | None = None) -> None:
     if count is None:
         count = int(os.environ.get("EXOJAX_HOST_DEVICES", os.cpu_count() or 1))
     os.environ["XLA_FLAGS"] = f"{flags} {_FLAG}={max(1, count)}".strip()
+
+
+def quiet_mjx_import() -> None:
+    """Import mujoco.mjx once with stdout muted: without the optional `warp` package it prints
+    two 'Failed to import warp' lines on import, which are noise for a CPU/JAX user."""
+    import contextlib
+    import io
+
+    with contextlib.redirect_stdout(io.StringIO()):
+        import mujoco.mjx  # noqa: F401

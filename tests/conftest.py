@@ -2,9 +2,10 @@
 
 import os
 
-from exojax.devices import configure_host_devices
+from exojax.devices import configure_host_devices, quiet_mjx_import
 
 configure_host_devices(2)
+quiet_mjx_import()
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 # Identical programs compiled by different tests (the env's vmapped step, say) hit this
