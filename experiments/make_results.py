@@ -1,0 +1,131 @@
+"""Assemble the README's results section from committed evaluation outputs.
+
+Reads `docs/results/<entry>/stage{1,2}_overall.csv` (and by-speed tables) written by
+`exojax evaluate` for the learned controllers and the baselines, plus each run's
+`run_info.json` (wall time, hardware), and writes `docs/results/summary.md`; with
+`--readme` it also replaces the block between the results markers in README.md, so every
+number in the README comes from a file an evaluation wrote.
+
+    python experiments/make_results.py --readme
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "docs" / "results"
+BEGIN, END = "<!-- results:begin -->", "<!-- results:end -->"
+JOINTS = ("hip", "knee", "ankle")
+
+# (label, folder under docs/results) in table order
+ENTRIES = (
+    ("DDPG, `default.toml` (ours)", "default"),
+    ("DDPG, `paper.toml`", "paper"),
+    ("computed torque (perfect model + PD)", "baselines/computed-torque"),
+    ("PD (gains searched on training patterns)", "baselines/pd"),
+    ("zero (the user alone)", "baselines/zero"),
+)
+# The paper's numbers (its text; the tables did not survive): Stage 1 / Stage 2 overall.
+PAPER = {1: {"hip": None, "knee": 0.47, "ankle": 0.23}, 2: {"hip": None, "knee": 0.53, "ankle": 0.37}}
+
+
+def _read(path: Path) -> list[dict]:
+    with path.open() as fh:
+        return list(csv.DictReader(fh))
+
+
+def overall_row(folder: Path, stage: int) -> dict[str, str] | None:
+    """'mean ± sd' per joint and the episode count, or None when that stage was not run."""
+    path = folder / f"stage{stage}_overall.csv"
+    if not path.exists():
+        return None
+    rows = {r["joint"]: r for r in _read(path)}
+    out = {j: f"{float(rows[j]['mae_deg_mean']):.2f} ± {float(rows[j]['mae_deg_sd']):.2f}" for j in JOINTS}
+    out["episodes"] = rows["hip"]["episodes"]
+    return out
+
+
+def stage_table(stage: int) -> list[str]:
+    """One Markdown table: every entry's overall MAE per joint for `stage`, and the paper's."""
+    lines = [f"| Stage {stage} controller | hip MAE deg | knee MAE deg | ankle MAE deg | episodes |",
+             "|---|---|---|---|---|"]
+    for label, sub in ENTRIES:
+        row = overall_row(RESULTS / sub, stage)
+        if row is not None:
+            lines.append(f"| {label} | {row['hip']} | {row['knee']} | {row['ankle']} | {row['episodes']} |")
+    p = PAPER[stage]
+    fmt = lambda v: "n/a" if v is None else f"{v:.2f}"
+    lines.append(f"| Rose et al. 2021, their OpenSim simulator (text) | {fmt(p['hip'])} | {fmt(p['knee'])} | "
+                 f"{fmt(p['ankle'])} | 400 |")
+    return lines
+
+
+def speed_table(sub: str, stage: int) -> list[str]:
+    """Per speed class MAE (mean ± sd) of one entry."""
+    path = RESULTS / sub / f"stage{stage}_by_speed.csv"
+    if not path.exists():
+        return []
+    groups: dict[str, dict[str, str]] = {}
+    for r in _read(path):
+        groups.setdefault(r["speed_class"], {})[r["joint"]] = (
+            f"{float(r['mae_deg_mean']):.2f} ± {float(r['mae_deg_sd']):.2f}")
+    lines = [f"| speed class (Stage {stage}, {sub}) | hip | knee | ankle |", "|---|---|---|---|"]
+    lines += [f"| {c} | {g['hip']} | {g['knee']} | {g['ankle']} |" for c, g in groups.items()]
+    return lines
+
+
+def run_info_lines() -> list[str]:
+    """Training wall time and hardware of the learned entries (from run_info.json)."""
+    lines = []
+    for label, sub in ENTRIES:
+        info = RESULTS / sub / "run_info.json"
+        if info.exists():
+            d = json.loads(info.read_text())
+            lines.append(f"- {label}: {d['env_steps']:,} env steps, {d['updates']:,} updates (UTD {d['utd']}), "
+                         f"training {d['train_s'] / 60:.1f} min + compile {d['compile_s']:.0f} s on {d['hardware']}; "
+                         f"{d['env_steps_per_s']:,.0f} env steps/s, {d['updates_per_s']:,.0f} updates/s.")
+    return lines
+
+
+def build() -> str:
+    """The whole results block as Markdown."""
+    out = ["Mean absolute tracking error of the affected leg (degrees; mean ± SD over episodes), "
+           "deterministic controllers, the Stage 1 / Stage 2 protocol of the paper on our "
+           "simulator. Made by `python experiments/make_results.py --readme` from "
+           "`docs/results/*/stage*_overall.csv`.", ""]
+    for stage in (1, 2):
+        out += stage_table(stage) + [""]
+    speed = speed_table("default", 1)
+    if speed:
+        out += speed + [""]
+    info = run_info_lines()
+    if info:
+        out += ["Training cost:", ""] + info + [""]
+    return "\n".join(out).rstrip() + "\n"
+
+
+def main() -> None:
+    """Write docs/results/summary.md (and the README block with --readme)."""
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--readme", action="store_true", help="also replace the results block in README.md")
+    a = p.parse_args()
+    text = build()
+    (RESULTS / "summary.md").write_text(text)
+    print(text)
+    if a.readme:
+        readme = ROOT / "README.md"
+        s = readme.read_text()
+        if BEGIN not in s or END not in s:
+            raise SystemExit(f"{readme}: missing the markers {BEGIN} / {END}")
+        head, rest = s.split(BEGIN, 1)
+        _, tail = rest.split(END, 1)
+        readme.write_text(head + BEGIN + "\n" + text + END + tail)
+        print(f"updated {readme}")
+
+
+if __name__ == "__main__":
+    main()
