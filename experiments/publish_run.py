@@ -1,0 +1,74 @@
+"""Copy a finished run's results into `docs/results/<name>/` for the README.
+
+Copies the resolved config, metrics.csv, the exported policy and the evaluation tables and
+figures of one controller, and writes `run_info.json` (env steps, updates, UTD, training
+and compile time, rates, hardware) from the run's own run.json and metrics.csv. Refuses
+to replace an existing `docs/results/<name>/` unless --force is given.
+
+    python experiments/publish_run.py runs/default default [--controller policy] [--force]
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import platform
+import shutil
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def main() -> None:
+    """Publish RUN as docs/results/NAME."""
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("run", type=Path)
+    p.add_argument("name")
+    p.add_argument("--controller", default="policy", help="which eval/<controller>/ folder to copy")
+    p.add_argument("--force", action="store_true")
+    a = p.parse_args()
+    run = a.run
+    ev = run / "eval" / a.controller
+    for need in (run / "config.toml", run / "run.json", run / "metrics.csv", ev):
+        if not need.exists():
+            raise SystemExit(f"{need} does not exist: is {run} a finished, evaluated run?")
+    out = ROOT / "docs" / "results" / a.name
+    if out.exists():
+        if not a.force:
+            raise SystemExit(f"{out} exists; pass --force to replace it")
+        shutil.rmtree(out)
+    out.mkdir(parents=True)
+    for f in ("config.toml", "metrics.csv", "run.json"):
+        shutil.copy2(run / f, out / f)
+    if (run / "policy").exists():
+        shutil.copytree(run / "policy", out / "policy")
+    for f in sorted(ev.iterdir()):
+        if f.is_file():
+            shutil.copy2(f, out / f.name)
+
+    info = json.loads((run / "run.json").read_text())
+    with (run / "metrics.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    last = rows[-1]
+    sessions = info.get("sessions", [])
+    train_s = sum(float(s.get("train_s") or 0.0) for s in sessions)
+    compile_s = sum(float(s.get("init_compile_s") or 0.0) + float(s.get("chunk_compile_s") or 0.0) for s in sessions)
+    env_steps, updates = int(float(last["env_steps"])), int(float(last["updates"]))
+    summary = {
+        "env_steps": env_steps,
+        "updates": updates,
+        "utd": last["utd"],
+        "train_s": train_s,
+        "compile_s": compile_s,
+        "env_steps_per_s": env_steps / train_s if train_s else float("nan"),
+        "updates_per_s": updates / train_s if train_s else float("nan"),
+        "hardware": f"{os.cpu_count()}-core {platform.machine()} CPU, {info.get('devices')} XLA host devices",
+    }
+    (out / "run_info.json").write_text(json.dumps(summary, indent=2) + "\n")
+    print(f"published {run} -> {out}")
+
+
+if __name__ == "__main__":
+    main()
