@@ -35,12 +35,12 @@ NAMES = ("zero", "pd", "computed-torque", "policy")
 
 # PD gains per joint (hip, knee, ankle): kp in N m / rad, kd in N m s / rad, from the grid
 # search in `exojax.eval.tune` (docs/results/baselines/pd_grid.csv has every grid point).
-PD_KP = (2400.0, 2400.0, 2400.0)
-PD_KD = (10.0, 10.0, 10.0)
+PD_KP = (9600.0, 4800.0, 2400.0)
+PD_KD = (40.0, 10.0, 5.0)
 # Computed-torque feedback per joint: qacc_ref = qdd_des + kp e + kd e_dot with kp = wn^2
 # (1/s^2) and kd = 2 zeta wn (1/s), from the same search on the training patterns.
-CT_WN = (40.0, 40.0, 40.0)
-CT_ZETA = (1.0, 1.0, 1.0)
+CT_WN = (140.0, 140.0, 140.0)
+CT_ZETA = (0.7, 0.5, 0.35)
 CT_LOOKAHEAD = 0.5  # control steps: the desired state at the middle of the held-torque step
 
 

@@ -64,9 +64,13 @@ def training_reward(metrics_csv: Path, out: Path) -> Path | None:
 
 def tracking(rows: list[dict], angle_deg: np.ndarray, goal_deg: np.ndarray, out: Path, *, title: str,
              scales: tuple[float, ...] | None = None) -> Path:
-    """Desired (dashed) vs tracked (solid) angles of repetition 0, per pattern x joint, a few scales."""
+    """Desired (dashed) vs tracked (solid) angles of repetition 0, a few scales; one row per speed
+    class (its first pattern in protocol order), one column per joint."""
     plt = _plt()
-    patterns = list(dict.fromkeys(r["pattern"] for r in rows))
+    first: dict[str, str] = {}
+    for r in rows:
+        first.setdefault(r["speed_class"], r["pattern"])
+    patterns = list(first.values())
     all_scales = sorted({float(r["scale"]) for r in rows})
     if scales is None:
         scales = tuple(all_scales[i] for i in sorted({0, len(all_scales) // 2, len(all_scales) - 1}))
@@ -92,7 +96,7 @@ def tracking(rows: list[dict], angle_deg: np.ndarray, goal_deg: np.ndarray, out:
     axes[0, 2].legend(fontsize=7, title="scale (solid tracked,\ndashed desired)", title_fontsize=7, loc="best")
     fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(out, dpi=110)
+    fig.savefig(out, dpi=80)
     plt.close(fig)
     return out
 

@@ -157,13 +157,16 @@ def _summarise(acc: dict[str, np.ndarray], joints: tuple[str, ...]) -> dict[str,
     return out
 
 
-def run_specs(env, controller: Controller, specs: EpisodeSpec, *, seed: int, batch_size: int = 400,
+def run_specs(env, controller: Controller, specs: EpisodeSpec, *, seed: int, batch_size: int = 200,
               params_per_episode: bool = False, devices: list | None = None,
-              length: int | None = None, params: Any = None) -> RolloutResult:
+              length: int | None = None, params: Any = None,
+              key_index: np.ndarray | None = None) -> RolloutResult:
     """Roll out every episode of `specs` (batched EpisodeSpec, numpy leaves) with `controller`.
 
     `params` replaces the controller's own params; with `params_per_episode` they carry a
-    leading episode axis (a gain search), otherwise all episodes share them.
+    leading episode axis (a gain search), otherwise all episodes share them. `key_index`:
+    episode e resets with key fold_in(PRNGKey(seed), key_index[e]) (default e), so repeats of
+    one episode under several controllers can start from the same state.
     """
     n = int(np.shape(specs.desired_index)[0])
     if n == 0:
@@ -178,7 +181,8 @@ def run_specs(env, controller: Controller, specs: EpisodeSpec, *, seed: int, bat
     episode = make_episode_fn(env, controller.fn, length)
     p_axis = 0 if params_per_episode else None
     fn = jax.pmap(jax.vmap(episode, in_axes=(p_axis, 0, 0)), in_axes=(p_axis, 0, 0), devices=devices)
-    keys = np.asarray(episode_keys(seed, n))
+    key_index = np.arange(n) if key_index is None else np.asarray(key_index)
+    keys = np.asarray(episode_keys(seed, int(key_index.max()) + 1))[key_index]
     params = controller.params if params is None else params
     chunks = []
     for start in range(0, n, batch):
@@ -196,7 +200,7 @@ def run_specs(env, controller: Controller, specs: EpisodeSpec, *, seed: int, bat
                          joint_names=joints)
 
 
-def run_protocol(env, protocol: Protocol, controller: Controller, *, seed: int, batch_size: int = 400,
+def run_protocol(env, protocol: Protocol, controller: Controller, *, seed: int, batch_size: int = 200,
                  devices: list | None = None) -> RolloutResult:
     """All episodes of `protocol` on `env` (whose desired set must be `protocol.patterns`)."""
     if list(env.desired_set.names) != list(protocol.patterns.names):

@@ -130,7 +130,7 @@ def write_stage(out_dir: Path, stage: int, protocol, result, *, header: dict[str
 def evaluate(env_config, out_dir: str | Path, *, stages=(1, 2), controller: str = "pd", engine: str = "mjx",
              patterns: str | Path | None = None, seed: int = 0, scales=SCALES, repetitions: int = REPETITIONS,
              unseen_set: str = "unseen", policy_dir: str | Path | None = None, metrics_csv: Path | None = None,
-             batch_size: int = 400, header: dict | None = None) -> dict:
+             batch_size: int = 200, header: dict | None = None) -> dict:
     """Run `controller` on the protocol's `stages` for `env_config`; write everything to `out_dir`."""
     from exojax import gait
     from exojax.eval import controllers as C

@@ -4,8 +4,10 @@ Episodes: every pattern of the desired (training) set x `scales` x `repetitions`
 baseline users drawn from the tuning seed (TUNE_SEED, not any evaluation seed) through the
 same generator as the protocol (`build_protocol` with stage 0). Every grid point uses the
 same gains on all three joints and runs in one compiled program (the gains are per-episode
-inputs). Each joint then takes the grid point with the lowest mean MAE on that joint among
-points with no failed episode. Joints interact through the body, so the chosen
+inputs). Each joint then takes, among points with no failed episode whose mean MAE on that
+joint is within 1 % of the joint's best (differences below the noise of 45 episodes), the
+one with the lowest gains (kp, then kd; wn, then zeta): of two equally accurate settings the
+softer one chatters less. Joints interact through the body, so the chosen
 combination is a coordinate-wise pick from a uniform-gain grid, validated by evaluating
 it (`evaluate --controller pd` on the protocol), not a joint optimum.
 
@@ -44,7 +46,7 @@ def tuning_specs(env, *, seed: int = TUNE_SEED, scales=TUNE_SCALES, repetitions:
 
 
 def grid_search(env, controller: str, *, seed: int = TUNE_SEED, scales=TUNE_SCALES, repetitions: int = 1,
-                grid: list[dict] | None = None) -> tuple[list[dict], dict]:
+                grid: list[dict] | None = None, batch_size: int = 180) -> tuple[list[dict], dict]:
     """Run every grid point on the training episodes; returns (rows, chosen per-joint values)."""
     from exojax.eval import controllers as C
     from exojax.eval.rollout import run_specs, specs_of
@@ -64,14 +66,15 @@ def grid_search(env, controller: str, *, seed: int = TUNE_SEED, scales=TUNE_SCAL
                       "lookahead": np.float32(g["lookahead"])} for g in grid]
     else:
         raise ValueError(f"controller {controller!r}: the search covers 'pd' and 'computed-torque'")
-    # One program: episode e of grid point g is row g * n_ep + e.
+    # One program: episode e of grid point g is row g * n_ep + e; every grid point sees the
+    # same episodes from the same reset states (common random numbers).
     params = {k: np.stack([p[k] for p in per_point for _ in range(n_ep)]) for k in per_point[0]}
     base = specs_of(prot)
     import jax
 
     specs = jax.tree_util.tree_map(lambda x: np.tile(np.asarray(x), len(grid)), base)
     res = run_specs(env, ctrl, specs, seed=seed, params_per_episode=True,
-                    batch_size=len(grid) * n_ep, params=params)
+                    batch_size=batch_size, params=params, key_index=np.tile(np.arange(n_ep), len(grid)))
     rows = []
     for g_i, g in enumerate(grid):
         sl = slice(g_i * n_ep, (g_i + 1) * n_ep)
@@ -82,7 +85,12 @@ def grid_search(env, controller: str, *, seed: int = TUNE_SEED, scales=TUNE_SCAL
         row["episodes"] = n_ep
         rows.append(row)
     ok = [r for r in rows if r["failures"] == 0] or rows
-    chosen = {j: min(ok, key=lambda r: r[f"mae_{j}_deg"]) for j in ("hip", "knee", "ankle")}
+    gains = ("kp", "kd") if controller == "pd" else ("wn", "zeta")
+    chosen = {}
+    for j in ("hip", "knee", "ankle"):
+        best = min(r[f"mae_{j}_deg"] for r in ok)
+        near = [r for r in ok if r[f"mae_{j}_deg"] <= 1.01 * best]
+        chosen[j] = min(near, key=lambda r: tuple(r[g] for g in gains))
     return rows, chosen
 
 
