@@ -130,3 +130,31 @@ def test_cli_native_run_writes_every_table_and_figure(tmp_path, capsys):
     with (out / "stage1_episodes.csv").open() as fh:
         ep = list(csv.DictReader(fh))
     assert len(ep) == 5 and float(ep[0]["exo_torque_hip_mean_abs"]) == 0.0 and float(ep[0]["user_torque_hip_mean_abs"]) > 0
+
+
+def test_evaluate_run_reads_the_run_folder_and_writes_under_eval(tmp_path):
+    from eval_helpers import write_pd_policy
+
+    from exojax.eval.run import evaluate_run
+    from exojax.experiment import EvalConfig, ExperimentConfig, save_resolved
+    from exojax.pipeline.metrics import columns
+    from exojax.sim.observation import observation_layout
+
+    run = tmp_path / "run"
+    run.mkdir()
+    save_resolved(ExperimentConfig(eval=EvalConfig(seed=4, repetitions=1, scales=(1.0,))), run / "config.toml")
+    write_pd_policy(run / "policy", observation_layout(EnvConfig()))
+    with (run / "metrics.csv").open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=columns(["hip", "knee", "ankle"]))
+        w.writeheader()
+        for k in range(5):
+            w.writerow({"chunk": k, "env_steps": 1000 * k, "episodes_total": 10 * k, "episode_return": -100 + 10 * k})
+    summary = evaluate_run(run, stages=(1,), controller="policy", engine="mujoco")
+    out = run / "eval" / "policy-mujoco"
+    assert summary["out_dir"] == str(out) and summary["stages"][1]["episodes"] == 5
+    assert (out / "stage1_overall.csv").is_file() and (out / "training_reward.png").stat().st_size > 1000
+    assert "seed: 4" in (out / "stage1.md").read_text()  # the run's eval.seed
+    # The smooth PD policy tracks within a few degrees (the zero controller is > 3 deg off).
+    assert all(r["mae_deg_mean"] < 3.5 for r in summary["stages"][1]["overall"])
+    with pytest.raises(FileNotFoundError, match="not a run folder"):
+        evaluate_run(tmp_path / "nope", stages=(1,))
