@@ -12,7 +12,7 @@ import sys
 
 from exojax.devices import configure_host_devices, quiet_mjx_import
 
-# name -> module implementing it. Later issues add train / evaluate / export / sweep.
+# name -> module implementing it.
 COMMANDS: dict[str, str] = {
     "data": "exojax.gait.cli",
     "model": "exojax.sim.cli",

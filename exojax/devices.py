@@ -19,7 +19,11 @@ def configure_host_devices(count: int | None = None) -> None:
     if _FLAG in flags:
         return
     if count is None:
-        count = int(os.environ.get("EXOJAX_HOST_DEVICES", os.cpu_count() or 1))
+        raw = os.environ.get("EXOJAX_HOST_DEVICES", str(os.cpu_count() or 1))
+        try:
+            count = int(raw)
+        except ValueError:
+            raise SystemExit(f"EXOJAX_HOST_DEVICES must be an integer number of devices, got {raw!r}") from None
     os.environ["XLA_FLAGS"] = f"{flags} {_FLAG}={max(1, count)}".strip()
 
 

@@ -77,3 +77,18 @@ def test_unknown_pattern_set_fails_at_construction(tmp_path):
 
     with pytest.raises((FileNotFoundError, ValueError), match="no_such_set"):
         ExoGaitEnv(EnvConfig(desired_set=str(tmp_path / "no_such_set")))
+
+
+@pytest.mark.parametrize(
+    "cfg, message",
+    [
+        ({"torque_limit": 300.0}, "model.exo_torque_limit"),
+        ({"user": {"torque_limit_range": [40.0, 200.0]}}, "model.user_torque_limit"),
+    ],
+)
+def test_limits_beyond_the_models_actuators_fail_at_construction(cfg, message):
+    """A limit the MJCF would clip silently is refused, naming both settings."""
+    from exojax.sim.env import ExoGaitEnv
+
+    with pytest.raises(ValueError, match=message):
+        ExoGaitEnv(from_dict(EnvConfig, cfg, source="test.toml"))

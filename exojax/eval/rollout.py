@@ -108,7 +108,8 @@ def make_episode_fn(env, controller_fn, length: int):
             dq = s1.obs[i_ang] - s.obs[i_ang]
             dq = jnp.where(m["failure"] > 0, 0.0, dq)
             acc = {
-                "steps": acc["steps"] + live,
+                # a failing step's errors are zeroed by the env: do not count it in the mean
+                "steps": acc["steps"] + live * (1.0 - m["failure"]),
                 "return": acc["return"] + live * s1.reward,
                 "failure": jnp.maximum(acc["failure"], live * m["failure"]),
                 "abs_err": acc["abs_err"] + live * err,

@@ -45,6 +45,8 @@ def grouped(episodes: Sequence[dict], key: str, joints: Sequence[str] = JOINTS) 
 
 def write_csv(path: Path, rows: list[dict]) -> None:
     """Write rows (same keys each) as CSV; floats with 4 decimals."""
+    if not rows:
+        raise ValueError(f"{path}: no episodes to tabulate")
     path.parent.mkdir(parents=True, exist_ok=True)
     with path.open("w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(rows[0]))
@@ -55,6 +57,8 @@ def write_csv(path: Path, rows: list[dict]) -> None:
 
 def markdown(rows: list[dict], title: str | None = None) -> str:
     """Rows as a Markdown table (floats with 2 decimals, degrees)."""
+    if not rows:
+        raise ValueError(f"no episodes to tabulate{' for ' + title if title else ''}")
     cols = list(rows[0])
     fmt = lambda v: f"{v:.2f}" if isinstance(v, float) else str(v)
     lines = [f"### {title}", ""] if title else []

@@ -84,6 +84,18 @@ class ExoGaitEnv(Env):
         self._user_aff = jnp.asarray(m.user_actuator[aff])
         self._user_oth = jnp.asarray(m.user_actuator[oth])
         self._exo_act = jnp.asarray(np.concatenate([m.exo_actuator[s] for s in self._sides]))
+        # joint torque = gear x actuator force; ctrlrange caps the force at model limit / gear
+        self._exo_gear = float(config.model.exo_gear)
+        if config.torque_limit > config.model.exo_torque_limit:
+            raise ValueError(
+                f"env.torque_limit = {config.torque_limit} N m exceeds the model's exo actuator limit "
+                f"model.exo_torque_limit = {config.model.exo_torque_limit} N m (it would be clipped silently)")
+        user_cap = min(config.model.user_torque_limit)
+        if config.user.torque_limit_range[1] > user_cap:
+            raise ValueError(
+                f"user.torque_limit_range = {config.user.torque_limit_range}: the upper end exceeds the model's "
+                f"user actuator limit model.user_torque_limit = {config.model.user_torque_limit} N m "
+                f"(raise that too, or the user's torque is clipped silently)")
         self._weights = RewardWeights(
             w_tracking=config.w_tracking,
             w_band=config.w_band,
@@ -157,6 +169,9 @@ class ExoGaitEnv(Env):
         stride = self.desired.stride_time[spec.desired_index]
         length = jnp.asarray(self.episode_lengths)[spec.desired_index]
         goal_aff, goal_oth, vel_aff, vel_oth = self._goals(spec, jnp.zeros(()))
+        if len(self._sides) == 2:  # the other leg is tracked too: start it on its own goal
+            goal, vel = self._tracked_goal(spec, jnp.zeros(()))
+            goal_oth, vel_oth = goal[3:], vel[3:]
         noise_q = jnp.deg2rad(c.reset_noise_deg) * jax.random.uniform(k_q, (6,), minval=-1.0, maxval=1.0)
         noise_v = c.reset_vel_noise * jax.random.uniform(k_v, (6,), minval=-1.0, maxval=1.0)
         d = self._data0
@@ -201,7 +216,7 @@ class ExoGaitEnv(Env):
         rng, k_pert = jax.random.split(info["rng"])
         pert_torque, pert_left = self._perturbation(k_pert, info["perturb_torque"], info["perturb_left"])
 
-        exo = jnp.clip(action, -1.0, 1.0) * c.torque_limit
+        exo = jnp.clip(action, -1.0, 1.0) * (c.torque_limit / self._exo_gear)  # actuator ctrl
         ctrl0 = d0.ctrl.at[self._exo_act].set(exo)
 
         def substep(_, d):
@@ -231,7 +246,7 @@ class ExoGaitEnv(Env):
         pmin, pmax = self._tracked_extremes(spec)
         reward, parts = tracking_reward(q, goal, pmin, pmax, self._weights)
         remaining = (info["episode_length"] - k).astype(reward.dtype)
-        fail_reward = -c.w_tracking * c.failure_error_rad * self.action_size * remaining
+        fail_reward = -c.w_tracking * c.failure_error_rad * sum(self._weights.joint_weights) * remaining
         reward = jnp.where(finite, reward, fail_reward)
         parts = {n: jnp.where(finite, v, 0.0) for n, v in parts.items()}
 
@@ -241,7 +256,7 @@ class ExoGaitEnv(Env):
         obs = self._observe(d, spec, new_info, phase)
 
         err_deg = jnp.rad2deg(jnp.abs(goal - q))
-        exo_applied = d.actuator_force[self._exo_act]
+        exo_applied = d.actuator_force[self._exo_act] * self._exo_gear
         user_applied = d.actuator_force[self._user_aff]
         grf = foot_vertical_force(self.model, d)[self._foot_aff]
         metrics = {f"abs_err_{n}_deg": err_deg[i] for i, n in enumerate(self._tracked_names)}
@@ -319,7 +334,7 @@ class ExoGaitEnv(Env):
         q = self._tracked(d.qpos, velocity=False)
         v = self._tracked(d.qvel, velocity=True)
         goal, _ = self._tracked_goal(spec, phase)
-        torque = d.actuator_force[self._exo_act] / c.torque_limit
+        torque = d.actuator_force[self._exo_act] * self._exo_gear / c.torque_limit
         per_joint = jnp.stack([torque, v, q, v, info["qacc"], goal - q, goal], axis=-1)
         parts = [per_joint.reshape(-1)]
         if c.obs.phase:

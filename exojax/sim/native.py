@@ -151,6 +151,9 @@ class NativeExoGaitEnv:
         d = self.data
         mujoco.mj_resetData(self.mj_model, d)
         g_aff, g_oth, v_aff, v_oth = self._goals(0.0)
+        if len(self._sides) == 2:  # the other leg is tracked too: start it on its own goal (as MJX)
+            goal, vel = self._tracked_goal(0.0)
+            g_oth, v_oth = goal[3:], vel[3:]
         d.qpos[self._q_aff] = g_aff + nq[:3]
         d.qpos[self._q_oth] = g_oth + nq[3:]
         d.qvel[self._v_aff] = v_aff + nv[:3]
@@ -175,7 +178,7 @@ class NativeExoGaitEnv:
         phase_now = k * self.control_dt / stride
         tgt_b, tgt_h, vtgt_b, vtgt_h = self._user_targets(phase_now)
         self._perturbation()
-        exo = np.clip(np.asarray(action, np.float64), -1.0, 1.0) * c.torque_limit
+        exo = np.clip(np.asarray(action, np.float64), -1.0, 1.0) * (c.torque_limit / c.model.exo_gear)
         qpos0, qvel0, act0 = d.qpos.copy(), d.qvel.copy(), d.act.copy()
         force0 = d.actuator_force.copy()
         v_before = self._tracked(d.qvel, velocity=True)
@@ -211,11 +214,11 @@ class NativeExoGaitEnv:
             q, goal, pmin, pmax, w_tracking=c.w_tracking, w_band=c.w_band,
             joint_weights=tuple(c.joint_weights) * len(self._sides), band=np.deg2rad(c.band_deg))
         if not finite:
-            reward = -c.w_tracking * c.failure_error_rad * self.action_size * (length - k)
+            reward = -c.w_tracking * c.failure_error_rad * sum(c.joint_weights) * len(self._sides) * (length - k)
         done = (not finite) or k1 >= length
         obs = self._observe(phase)
         err = np.rad2deg(np.abs(goal - q))
-        exo_applied = d.actuator_force[self._exo_act]
+        exo_applied = d.actuator_force[self._exo_act] * c.model.exo_gear
         user_applied = d.actuator_force[self._user_aff]
         grf = float(foot_vertical_force_native(self.model, d)[self._foot_aff])
         names = self.tracked_names
@@ -270,7 +273,7 @@ class NativeExoGaitEnv:
         q = self._tracked(d.qpos, velocity=False)
         v = self._tracked(d.qvel, velocity=True)
         goal = self._tracked_goal(phase)[0]
-        torque = d.actuator_force[self._exo_act] / c.torque_limit
+        torque = d.actuator_force[self._exo_act] * c.model.exo_gear / c.torque_limit
         per_joint = np.stack([torque, v, q, v, self._qacc, goal - q, goal], axis=-1)
         parts = [per_joint.reshape(-1)]
         if c.obs.phase:

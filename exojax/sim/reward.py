@@ -13,6 +13,8 @@ no energy term. Inside the band G is 0, so the reward is 5 x the negative summed
 
 from __future__ import annotations
 
+import math
+
 import jax.numpy as jnp
 from flax import struct
 
@@ -24,7 +26,7 @@ class RewardWeights:
     w_tracking: float = 5.0
     w_band: float = 1.0
     joint_weights: tuple[float, ...] = (1.0, 1.0, 1.0)
-    band: float = float(jnp.deg2rad(20.0))
+    band: float = math.radians(20.0)
 
 
 def tracking_reward(
