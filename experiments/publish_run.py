@@ -21,6 +21,14 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def _hardware(info: dict) -> str:
+    """The training machine as run.json recorded it (older runs: this machine, said so)."""
+    host = info.get("host")
+    where = "" if host else " (read on the publishing machine)"
+    host = host or {"cpus": os.cpu_count(), "machine": platform.machine()}
+    return f"{host['cpus']}-core {host['machine']} CPU, {info.get('devices')} XLA host devices{where}"
+
+
 def main() -> None:
     """Publish RUN as docs/results/NAME."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -51,6 +59,8 @@ def main() -> None:
     info = json.loads((run / "run.json").read_text())
     with (run / "metrics.csv").open() as fh:
         rows = list(csv.DictReader(fh))
+    if not rows:
+        raise SystemExit(f"{run / 'metrics.csv'} has no rows: the run never finished a chunk")
     last = rows[-1]
     sessions = info.get("sessions", [])
     train_s = sum(float(s.get("train_s") or 0.0) for s in sessions)
@@ -64,7 +74,7 @@ def main() -> None:
         "compile_s": compile_s,
         "env_steps_per_s": env_steps / train_s if train_s else float("nan"),
         "updates_per_s": updates / train_s if train_s else float("nan"),
-        "hardware": f"{os.cpu_count()}-core {platform.machine()} CPU, {info.get('devices')} XLA host devices",
+        "hardware": _hardware(info),
     }
     (out / "run_info.json").write_text(json.dumps(summary, indent=2) + "\n")
     print(f"published {run} -> {out}")

@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
+import platform
 import sys
 import time
 from pathlib import Path
@@ -163,7 +165,8 @@ def run_session(run_dir: Path, cfg: ExperimentConfig, *, resume: bool, require_c
     if not (run_dir / runs.CONFIG).is_file():
         save_resolved(cfg, run_dir / runs.CONFIG)
     info.update({"exojax_version": __version__, "jax_version": jax.__version__, "devices": n_dev,
-                 "platform": jax.devices()[0].platform, "status": "running"})
+                 "platform": jax.devices()[0].platform, "status": "running",
+                 "host": {"cpus": os.cpu_count(), "machine": platform.machine()}})
     info.setdefault("created", time.strftime("%Y-%m-%d %H:%M:%S"))
     info.setdefault("sessions", []).append({"started": time.strftime("%Y-%m-%d %H:%M:%S"),
                                             "argv": argv or sys.argv[1:], "resumed": have_ckpt})
