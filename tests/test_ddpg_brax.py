@@ -1,12 +1,14 @@
 """The agent learns a brax env it was not written for: MJX inverted_pendulum (brax 0.14.2).
 
-A random policy keeps the pole up ~6 steps. Default run: a shortened setting (64-wide nets,
-tau 0.01, UTD 1/2) that clears random within ~8k env steps. The paper defaults
-(tau 0.001 moves the targets 10x slower) need a longer budget: marked slow.
+With the default `Config()` (paper hyperparameters: tau 0.001, sigma 0.3; 3 x 128 networks,
+16 envs x 4 updates) and only the step budget set. A random policy keeps the pole up ~6.5
+steps (the episode return is the steps survived, at most 1000). Measured (seed 0, this
+machine): the return first clears 100 at 64 k env steps, falls back to ~30, and climbs to
+270-460 over 184-200 k steps: DDPG's learning curve on this task is not monotone, so the
+test looks at the last three chunks (24 k env steps) of a 200 k-step run (~100 s).
 """
 
 import numpy as np
-import pytest
 from brax.envs import get_environment
 
 from exojax.agents import ddpg
@@ -19,21 +21,8 @@ def _pendulum():
     return wrap_for_training(get_environment("inverted_pendulum", backend="mjx"), episode_length=1000)
 
 
-def _late_return(res, chunks: int) -> float:
-    rets = [r["episode/return"] for r in res.metrics[-chunks:] if r["episodes"] > 0]
-    return float(np.mean(rets))
-
-
-def test_learns_inverted_pendulum_short():
-    cfg = ddpg.Config(actor_hidden=(64, 64, 64), critic_hidden=(64, 64, 64), tau=0.01, num_envs=16,
-                      updates_per_iteration=8, batch_size=128, warmup_steps=1024)
-    res = ddpg.train(_pendulum(), cfg, seed=0, num_env_steps=8000, iterations_per_chunk=100)
-    first = res.metrics[0]
-    assert first["episode/return"] < 2 * RANDOM_RETURN  # mostly warm-up
-    assert _late_return(res, 2) > 4 * RANDOM_RETURN
-
-
-@pytest.mark.slow
-def test_learns_inverted_pendulum_default_config():
-    res = ddpg.train(_pendulum(), ddpg.Config(), seed=0, num_env_steps=240_000, iterations_per_chunk=1500)
-    assert _late_return(res, 3) > 4 * RANDOM_RETURN
+def test_learns_inverted_pendulum_with_default_config():
+    res = ddpg.train(_pendulum(), ddpg.Config(), seed=0, num_env_steps=200_000, iterations_per_chunk=500)
+    returns = [r["episode/return"] for r in res.metrics if r["episodes"] > 0]
+    assert returns[0] < 2 * RANDOM_RETURN  # the first chunk is mostly warm-up
+    assert np.mean(returns[-3:]) > 10 * RANDOM_RETURN

@@ -6,9 +6,13 @@ one gradient update per iteration = UTD 1, 1/16, 1/128) on two tasks:
 `mjx_pendulum` (brax's inverted_pendulum on the MJX backend). Prints a Markdown table.
 Reference (measurements.md, one core, 256x256, batch 256, Pendulum): rejax TD3 235 env
 steps/s at UTD 1 and 3,045 at 16 envs UTD 1/16; sbx DDPG 160 / 2,282; SB3 DDPG 103 / 1,430.
+`--reference-python PY` runs rejax's TD3 (installed in the environment of PY, e.g. a second
+venv: rejax is no exojax dependency) at the same settings in the same run, each rejax row
+right after the matching exojax rows, and ends with the ratios.
 
     python -m exojax.bench.agent [--tasks pendulum mjx_pendulum] [--widths 64 256]
         [--batches 32 256] [--envs 1 16 128] [--devices 1] [--iterations 200]
+        [--algos ddpg td3] [--layers 2] [--reference-python /path/to/rejax-venv/bin/python]
 """
 
 from __future__ import annotations
@@ -76,8 +80,15 @@ def make_task(name: str) -> Any:
     raise ValueError(f"unknown task {name!r}; known: pendulum, mjx_pendulum")
 
 
+ALGOS = {
+    "ddpg": {},  # the paper's algorithm
+    # TD3 as rejax runs it: twin critics, target smoothing, actor + targets every 2nd update.
+    "td3": {"twin_critics": True, "target_noise": 0.2, "target_noise_clip": 0.5, "policy_delay": 2},
+}
+
+
 def bench_one(env: Any, width: int, batch: int, envs: int, devices: list, iterations: int,
-              layers: int = 3) -> dict[str, float]:
+              layers: int = 3, algo: str = "ddpg") -> dict[str, float]:
     """Compile time and steady-state rates of one setting (one update per iteration)."""
     import jax
 
@@ -87,7 +98,7 @@ def bench_one(env: Any, width: int, batch: int, envs: int, devices: list, iterat
     num_envs = max(envs, n_dev)
     cfg = ddpg.Config(actor_hidden=(width,) * layers, critic_hidden=(width,) * layers, num_envs=num_envs,
                       updates_per_iteration=1, batch_size=batch, buffer_size=100_000 // n_dev * n_dev,
-                      warmup_steps=0)
+                      warmup_steps=0, **ALGOS[algo])
     chunk = ddpg.make_train_chunk(env, cfg, iterations, devices=devices)
     state = ddpg.init(env, cfg, 0, devices=devices)
     jax.block_until_ready(state)
@@ -114,6 +125,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--iterations", type=int, default=200, help="iterations per timed chunk")
     parser.add_argument("--layers", type=int, default=3,
                         help="hidden layers per network (3 = the paper; 2 = the reference libraries' 256x256)")
+    parser.add_argument("--algos", nargs="+", choices=sorted(ALGOS), default=["ddpg"])
+    parser.add_argument("--reference-python", default=None, metavar="PY",
+                        help="a Python with rejax installed: time rejax TD3 at the same settings (pendulum)")
+    parser.add_argument("--reference-steps", type=int, default=4096,
+                        help="rejax run length per env (doubled for the second timing)")
 
 
 def run(quick: bool = False, timeout: float = 240.0, log=print) -> str:
@@ -132,23 +148,59 @@ def run_grid(args: argparse.Namespace, log=print) -> str:
     if len(devices) < args.devices:
         raise ValueError(f"--devices {args.devices}: only {len(devices)} XLA devices "
                          "(set --xla_force_host_platform_device_count before jax starts)")
-    lines = [f"## Agent: DDPG updates/s and env steps/s (jax {jax.__version__}, {len(devices)} x "
+    lines = [f"## Agent: updates/s and env steps/s (jax {jax.__version__}, {len(devices)} x "
              f"{devices[0].platform} device(s); {args.layers} hidden layers per network, 1 update per iteration)",
-             "", "| task | width | batch | envs | UTD | env steps/s | updates/s | compile s |",
-             "|---|---|---|---|---|---|---|---|"]
+             "", "| library | algo | task | width | batch | envs | UTD | env steps/s | updates/s | compile s |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     log("\n".join(lines))
+    ratios: list[str] = []
+
+    def emit(lib: str, algo: str, task: str, width: int, batch: int, r: dict[str, float]) -> None:
+        n = int(r["num_envs"])
+        utd = "1" if n == 1 else f"1/{n}"
+        row = (f"| {lib} | {algo} | {task} | {width} | {batch} | {n} | {utd} | {r['env_steps_per_s']:,.0f} | "
+               f"{r['updates_per_s']:,.0f} | {r['compile_s']:.1f} |")
+        lines.append(row)
+        log(row)
+
     for task in args.tasks:
         env = make_task(task)
         for width in args.widths:
             for batch in args.batches:
                 for envs in args.envs:
-                    r = bench_one(env, width, batch, envs, devices, args.iterations, args.layers)
-                    utd = "1" if r["num_envs"] == 1 else f"1/{r['num_envs']}"
-                    row = (f"| {task} | {width} | {batch} | {r['num_envs']} | {utd} | {r['env_steps_per_s']:,.0f} | "
-                           f"{r['updates_per_s']:,.0f} | {r['compile_s']:.1f} |")
-                    lines.append(row)
-                    log(row)
+                    ours = {}
+                    for algo in args.algos:
+                        ours[algo] = bench_one(env, width, batch, envs, devices, args.iterations, args.layers, algo)
+                        emit("exojax", algo, task, width, batch, ours[algo])
+                    if args.reference_python and task == "pendulum" and args.layers == 2:
+                        ref = run_reference(args.reference_python, envs, width, batch,
+                                            args.reference_steps * max(envs, 1))
+                        ref["num_envs"] = envs
+                        emit(ref["library"], "td3", "pendulum (gymnax)", width, batch, ref)
+                        for algo, r in ours.items():
+                            ratios.append(f"- width {width}, batch {batch}, {envs} envs: exojax {algo} / rejax td3 = "
+                                          f"{r['env_steps_per_s'] / ref['env_steps_per_s']:.2f}")
+    if ratios:
+        lines += ["", "Ratios (env steps/s, same run):", *ratios]
+        log("\n".join(["", "Ratios (env steps/s, same run):", *ratios]))
     return "\n".join(lines)
+
+
+def run_reference(python: str, envs: int, width: int, batch: int, steps: int) -> dict[str, Any]:
+    """rejax TD3 at one setting, timed by `rejax_reference.py` under `python` (a subprocess)."""
+    import json
+    import os
+    import subprocess
+    from pathlib import Path
+
+    script = Path(__file__).with_name("rejax_reference.py")
+    setting = json.dumps([{"envs": envs, "steps": steps, "width": width, "batch": batch}])
+    # Same XLA flags as this process, so both libraries see the same devices and threads.
+    proc = subprocess.run([python, str(script), setting], capture_output=True, text=True, env=dict(os.environ))
+    if proc.returncode != 0:
+        tail = "\n".join(proc.stderr.strip().splitlines()[-5:])
+        raise RuntimeError(f"reference run failed ({python} {script.name}, exit {proc.returncode}):\n{tail}")
+    return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
 def main(argv: list[str] | None = None) -> int:

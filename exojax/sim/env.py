@@ -44,6 +44,11 @@ class EpisodeSpec:
     kp: jax.Array
     kd: jax.Array
     user_torque_limit: jax.Array
+    # Desired-pattern augmentation (training only, `EnvConfig.augment`); None = the set's
+    # pattern as it is. Blend: (1 - w) * pattern + w * pattern[blend_index]; offset (3,) rad.
+    blend_index: jax.Array | None = None
+    blend_weight: jax.Array | None = None
+    offset: jax.Array | None = None
 
 
 class ExoGaitEnv(Env):
@@ -147,7 +152,7 @@ class ExoGaitEnv(Env):
         c = self.config
         k = jax.random.split(rng, 7)
         u = lambda key, lohi: jax.random.uniform(key, (), minval=lohi[0], maxval=lohi[1])
-        return EpisodeSpec(
+        spec = EpisodeSpec(
             desired_index=jax.random.randint(k[0], (), 0, len(self.desired_set)),
             desired_scale=u(k[1], c.scale_range),
             baseline_index=jax.random.randint(k[2], (), 0, len(self.baseline_set)),
@@ -155,6 +160,19 @@ class ExoGaitEnv(Env):
             kp=u(k[4], c.user.kp_range),
             kd=u(k[5], c.user.kd_range),
             user_torque_limit=u(k[6], c.user.torque_limit_range),
+        )
+        a = c.augment
+        if not a.enabled:
+            return spec
+        # Own key stream (fold_in), so switching augmentation on leaves the draws above as they were.
+        ka = jax.random.split(jax.random.fold_in(rng, 0xA11), 4)
+        on = jax.random.uniform(ka[0], ()) < a.probability
+        w = jax.random.uniform(ka[1], ()) if a.blend else jnp.zeros(())
+        offset = jnp.deg2rad(a.offset_deg) * jax.random.uniform(ka[3], (3,), minval=-1.0, maxval=1.0)
+        return spec.replace(
+            blend_index=jax.random.randint(ka[2], (), 0, len(self.desired_set)),
+            blend_weight=jnp.where(on, w, 0.0),
+            offset=jnp.where(on, offset, 0.0),
         )
 
     def reset(self, rng: jax.Array) -> State:
@@ -166,8 +184,8 @@ class ExoGaitEnv(Env):
         """Start the episode `spec` near the desired pattern's first frame (small noise)."""
         c = self.config
         k_q, k_v, k_next = jax.random.split(rng, 3)
-        stride = self.desired.stride_time[spec.desired_index]
-        length = jnp.asarray(self.episode_lengths)[spec.desired_index]
+        stride = self._stride_time(spec)
+        length = self._episode_length(spec)
         goal_aff, goal_oth, vel_aff, vel_oth = self._goals(spec, jnp.zeros(()))
         if len(self._sides) == 2:  # the other leg is tracked too: start it on its own goal
             goal, vel = self._tracked_goal(spec, jnp.zeros(()))
@@ -286,10 +304,39 @@ class ExoGaitEnv(Env):
         names += ["reward_tracking", "reward_band", "grf_z", "foot_contact", "failure"]
         return {n: z for n in names}
 
+    def _stride_time(self, spec: EpisodeSpec) -> jax.Array:
+        """Stride time (s) of this episode's desired pattern (blended when augmented)."""
+        t = self.desired.stride_time[spec.desired_index]
+        if spec.blend_weight is None:
+            return t
+        w = spec.blend_weight
+        return (1.0 - w) * t + w * self.desired.stride_time[spec.blend_index]
+
+    def _episode_length(self, spec: EpisodeSpec) -> jax.Array:
+        """Control steps of this episode: round(stride time / control_dt)."""
+        length = jnp.asarray(self.episode_lengths)[spec.desired_index]
+        if spec.blend_weight is None:
+            return length
+        blended = jnp.round(self._stride_time(spec) / self.control_dt).astype(length.dtype)
+        return jnp.where(spec.blend_weight == 0.0, length, blended)
+
+    def _pattern(self, spec: EpisodeSpec, phase: jax.Array):
+        """This episode's desired angles (rad) and velocities (rad/s) at `phase`, unscaled."""
+        q, v = gait.lookup(self.desired, spec.desired_index, phase)
+        if spec.blend_weight is None:
+            return q, v
+        q_b, v_b = gait.lookup(self.desired, spec.blend_index, phase)
+        w = spec.blend_weight
+        t_a = self.desired.stride_time[spec.desired_index]
+        t_b = self.desired.stride_time[spec.blend_index]
+        # lookup's velocities are per each pattern's own stride time; the blend runs on its own.
+        v = ((1.0 - w) * v * t_a + w * v_b * t_b) / self._stride_time(spec)
+        return (1.0 - w) * q + w * q_b + spec.offset, v
+
     def _goals(self, spec: EpisodeSpec, phase: jax.Array):
         """Desired angle / velocity of the affected leg and healthy-leg target at `phase`."""
-        q_d, v_d = gait.lookup(self.desired, spec.desired_index, phase)
-        q_h, v_h = gait.lookup(self.desired, spec.desired_index, phase + 0.5)
+        q_d, v_d = self._pattern(spec, phase)
+        q_h, v_h = self._pattern(spec, phase + 0.5)
         s = spec.desired_scale
         sh = s if self.config.user.healthy_leg_scaled else 1.0
         return gait.scale(q_d, s), gait.scale(q_h, sh), gait.scale(v_d, s), gait.scale(v_h, sh)
@@ -299,7 +346,7 @@ class ExoGaitEnv(Env):
         q_b, v_b = gait.lookup(self.baseline, spec.baseline_index, phase)
         # The baseline is replayed at the desired pattern's cadence, so its velocity is
         # rescaled from the baseline's own stride time to the desired one.
-        ratio = self.baseline.stride_time[spec.baseline_index] / self.desired.stride_time[spec.desired_index]
+        ratio = self.baseline.stride_time[spec.baseline_index] / self._stride_time(spec)
         _, q_h, _, v_h = self._goals(spec, phase)
         return gait.scale(q_b, spec.baseline_scale), q_h, gait.scale(v_b, spec.baseline_scale) * ratio, v_h
 
@@ -312,19 +359,28 @@ class ExoGaitEnv(Env):
 
     def _tracked_goal(self, spec: EpisodeSpec, phase: jax.Array):
         """Desired angles and velocities of the tracked joints at `phase`."""
-        q_d, v_d = gait.lookup(self.desired, spec.desired_index, phase)
+        q_d, v_d = self._pattern(spec, phase)
         q_d, v_d = gait.scale(q_d, spec.desired_scale), gait.scale(v_d, spec.desired_scale)
         if len(self._sides) == 1:
             return q_d, v_d
-        q_o, v_o = gait.lookup(self.desired, spec.desired_index, phase + 0.5)
+        q_o, v_o = self._pattern(spec, phase + 0.5)
         q_o, v_o = gait.scale(q_o, spec.desired_scale), gait.scale(v_o, spec.desired_scale)
         return jnp.concatenate([q_d, q_o]), jnp.concatenate([v_d, v_o])
 
     def _tracked_extremes(self, spec: EpisodeSpec):
-        """Min and max of the scaled desired pattern over its cycle, per tracked joint."""
+        """Min and max of the scaled desired pattern over its cycle, per tracked joint.
+
+        For a blend, the blend of the two patterns' extremes: a bound (min of a sum >= sum of
+        mins), so the band of G(q) is at most slightly wider than the exact one.
+        """
         s = spec.desired_scale
-        lo = self.desired.q_min[spec.desired_index] * s
-        hi = self.desired.q_max[spec.desired_index] * s
+        lo = self.desired.q_min[spec.desired_index]
+        hi = self.desired.q_max[spec.desired_index]
+        if spec.blend_weight is not None:
+            w = spec.blend_weight
+            lo = (1.0 - w) * lo + w * self.desired.q_min[spec.blend_index] + spec.offset
+            hi = (1.0 - w) * hi + w * self.desired.q_max[spec.blend_index] + spec.offset
+        lo, hi = lo * s, hi * s
         n = len(self._sides)
         return jnp.tile(lo, n), jnp.tile(hi, n)
 

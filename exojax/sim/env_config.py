@@ -66,6 +66,36 @@ class ObsConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class AugmentConfig:
+    """Desired-pattern augmentation for training (beyond the paper; off by default).
+
+    With `probability` p an episode's desired pattern is not one of the set's patterns but a
+    new one: a blend (1 - w) * a + w * b of two patterns of the set (w uniform in [0, 1],
+    stride time blended the same way) plus a constant offset per joint, uniform in
+    +-`offset_deg`, then scaled as usual. Fifteen training patterns teach a policy those
+    fifteen curves; unseen people differ in shape and in their neutral posture (measured:
+    the Stage 2 patterns with the largest errors sit 5-15 deg off the training set's hip
+    and ankle ranges), so the policy has to learn to track curves it has not memorised.
+    Evaluation specs never carry augmentation.
+    """
+
+    probability: float = 0.0  # share of training episodes that get an augmented pattern
+    blend: bool = True  # blend two patterns (False: offset only)
+    offset_deg: float = 0.0  # constant per-joint offset, uniform +-, degrees
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.probability <= 1.0:
+            raise ValueError(f"augment.probability = {self.probability}: must lie in [0, 1]")
+        if not 0.0 <= self.offset_deg <= 30.0:
+            raise ValueError(f"augment.offset_deg = {self.offset_deg}: must lie in [0, 30]")
+
+    @property
+    def enabled(self) -> bool:
+        """Whether training episodes carry augmentation fields at all."""
+        return self.probability > 0.0 and (self.blend or self.offset_deg > 0.0)
+
+
+@dataclasses.dataclass(frozen=True)
 class EnvConfig:
     """Everything that defines an exoskeleton gait training distribution."""
 
@@ -87,6 +117,7 @@ class EnvConfig:
     failure_error_rad: float = 1.0
     contact_threshold: float = 20.0  # N of vertical force that counts as foot contact
     obs: ObsConfig = ObsConfig()
+    augment: AugmentConfig = AugmentConfig()
     user: UserConfig = UserConfig()
     model: ModelConfig = ModelConfig()
 
