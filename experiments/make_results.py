@@ -29,6 +29,12 @@ ENTRIES = (
     ("PD (gains searched on training patterns)", "baselines/pd"),
     ("zero (the user alone)", "baselines/zero"),
 )
+# Single changes to `default.toml`, one seed each (label, folder under docs/results).
+ABLATIONS = (
+    ("`default.toml` as it is", "default"),
+    ("+ augment: blend, p 0.5", "ablations/augment_blend"),
+    ("+ augment: blend + offset +-10 deg, p 0.6", "ablations/augment_offset"),
+)
 # The paper's numbers (its text; the tables did not survive): Stage 1 / Stage 2 overall.
 PAPER = {1: {"hip": None, "knee": 0.47, "ankle": 0.23}, 2: {"hip": None, "knee": 0.53, "ankle": 0.37}}
 
@@ -62,6 +68,23 @@ def stage_table(stage: int) -> list[str]:
     lines.append(f"| Rose et al. 2021, their OpenSim simulator (text) | {fmt(p['hip'])} | {fmt(p['knee'])} | "
                  f"{fmt(p['ankle'])} | 400 |")
     return lines
+
+
+def ablation_table() -> list[str]:
+    """Stage 1 and Stage 2 overall MAE of each ablation next to the default it changes."""
+    lines = ["| change to default (seed 0) | Stage 1 hip / knee / ankle | Stage 2 hip / knee / ankle |",
+             "|---|---|---|"]
+    for label, sub in ABLATIONS:
+        cells = []
+        for stage in (1, 2):
+            path = RESULTS / sub / f"stage{stage}_overall.csv"
+            if not path.exists():
+                break
+            rows = {r["joint"]: float(r["mae_deg_mean"]) for r in _read(path)}
+            cells.append(" / ".join(f"{rows[j]:.2f}" for j in JOINTS))
+        if len(cells) == 2:
+            lines.append(f"| {label} | {cells[0]} | {cells[1]} |")
+    return lines if len(lines) > 3 else []
 
 
 def speed_table(sub: str, stage: int) -> list[str]:
@@ -102,6 +125,9 @@ def build() -> str:
     speed = speed_table("default", 1)
     if speed:
         out += speed + [""]
+    ablations = ablation_table()
+    if ablations:
+        out += ["Ablations (mean MAE, deg; `docs/results/ablations/`):", ""] + ablations + [""]
     info = run_info_lines()
     if info:
         out += ["Training cost:", ""] + info + [""]

@@ -93,8 +93,9 @@ def export_safely(params: Any, cfg: ExperimentConfig, env: Any, folder: str | Pa
         shutil.rmtree(tmp, ignore_errors=True)
 
 
-def restore_params(cfg: ExperimentConfig, env: Any, checkpoint_dir: str | Path) -> tuple[Any, int, int]:
-    """(params of device 0 as numpy, iteration, env_steps) of the latest checkpoint, without compiling.
+def restore_params(cfg: ExperimentConfig, env: Any, checkpoint_dir: str | Path, *, step: int | None = None
+                   ) -> tuple[Any, int, int]:
+    """(params of device 0 as numpy, iteration, env_steps) of a checkpoint (default: the latest), without compiling.
 
     The restore template is the *shape* of `ddpg.init` (jax.eval_shape: no env program is
     compiled or run), so exporting costs seconds, not an MJX compile.
@@ -108,7 +109,7 @@ def restore_params(cfg: ExperimentConfig, env: Any, checkpoint_dir: str | Path) 
         raise FileNotFoundError(f"no checkpoint in {checkpoint_dir} (was the run trained past its first "
                                 "checkpoint?)")
     template = jax.eval_shape(lambda: ddpg.init(env, cfg.agent, cfg.seed))
-    state, _ = ddpg.restore(checkpoint_dir, template)
+    state, _ = ddpg.restore(checkpoint_dir, template, step=step)
     iteration = int(np.asarray(state.iteration).reshape(-1)[0])
     env_steps = int(np.asarray(state.env_steps).reshape(-1)[0])
     return ddpg.unreplicate(state.params), iteration, env_steps
