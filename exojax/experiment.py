@@ -59,8 +59,15 @@ class TrainConfig:
     save_buffer: bool = True
     # Progress display: a tqdm bar on a terminal, periodic lines otherwise ("auto").
     progress: Literal["auto", "bar", "lines", "none"] = "auto"
+    # Which actor the exported policy is: the online actor, or the target actor (the
+    # Polyak average of the online one over the last ~1 / tau actor updates). Measured on
+    # default.toml's run (3 checkpoints, Stage 1 / 2): the target actor tracked better on
+    # hip and knee at every checkpoint, e.g. Stage 1 hip 0.54 vs 0.72 deg at the end.
+    export_actor: Literal["online", "target"] = "online"
 
     def __post_init__(self) -> None:
+        if self.export_actor not in ("online", "target"):
+            raise ValueError(f"train.export_actor = {self.export_actor!r}: must be online or target")
         for name in ("num_env_steps", "chunk_iterations", "checkpoint_every", "keep_checkpoints"):
             v = getattr(self, name)
             if not v >= 1:

@@ -7,7 +7,8 @@ there, so nothing in the run itself is touched:
 
     python experiments/checkpoint_eval.py runs/default [--steps 14000 15700] [--actor both] [--stages 1,2]
 
-Writes RUN_checkpoints/<iteration>-<actor>/ (config.toml, policy/, eval/policy/...) and
+Writes RUN_checkpoints/<iteration>-<actor>/ (config.toml with `train.export_actor` set to
+that actor, policy/, eval/policy/...) and
 prints the overall MAE table of every variant. Selecting a variant by its Stage 2 numbers
 would be selecting on the test set: use Stage 1 (training patterns) to choose.
 """
@@ -16,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import shutil
 import sys
 from pathlib import Path
@@ -36,7 +38,7 @@ def main(argv: list[str] | None = None) -> int:
     import orbax.checkpoint as ocp
 
     from exojax.eval.run import evaluate_run
-    from exojax.experiment import make_env
+    from exojax.experiment import make_env, save_resolved
     from exojax.pipeline import policy_io, runs
     from exojax.pipeline.export import parse_stages
 
@@ -56,13 +58,13 @@ def main(argv: list[str] | None = None) -> int:
     for step in steps:
         params, it, env_steps = policy_io.restore_params(cfg, env, ckpt, step=step)
         for actor in actors:
-            chosen = params if actor == "online" else params.replace(actor=params.target_actor)
+            variant = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, export_actor=actor))
             dest = out_root / f"{it}-{actor}"
             if dest.exists():
                 shutil.rmtree(dest)  # our own derived folder, rebuilt from the checkpoint each time
             dest.mkdir(parents=True)
-            shutil.copy2(run_dir / "config.toml", dest / "config.toml")
-            policy_io.export_params(chosen, cfg, env, dest / runs.POLICY, step=it, env_steps=env_steps)
+            save_resolved(variant, dest / runs.CONFIG)
+            policy_io.export_params(params, variant, env, dest / runs.POLICY, step=it, env_steps=env_steps)
             evaluate_run(dest, stages=stages, controller="policy", engine="mjx")
             for stage in stages:
                 with open(dest / "eval" / "policy" / f"stage{stage}_overall.csv") as f:

@@ -8,6 +8,8 @@ The rest (refusals, export, numpy policy) reuse these folders.
 
 from __future__ import annotations
 
+import dataclasses
+
 import json
 import math
 import shutil
@@ -189,7 +191,8 @@ def test_export_numpy_policy_matches_jax(full_run: Path, root: Path, capsys):
     assert man["action_names"] == ["exo_hip_r", "exo_knee_r", "exo_ankle_r"] == pol.action_names
     assert man["torque_limit_nm"] == 220.0 and pol.action_scale.tolist() == [220.0] * 3
     assert man["observation_layout"] == env.observation_layout and len(man["observation_layout"]) == pol.obs_size
-    assert man["env"]["model"]["pelvis"] == "fixed" and man["checkpoint"] == {"iteration": 200, "env_steps": 800}
+    assert man["env"]["model"]["pelvis"] == "fixed" and man["checkpoint"] == {"iteration": 200, "env_steps": 800,
+                                                                         "actor": "online"}
     obs = np.random.default_rng(0).normal(size=(64, pol.obs_size)).astype(np.float32)
     jax_act = np.asarray(ddpg.make_policy(params, cfg.agent)(obs))
     np.testing.assert_allclose(pol(obs), jax_act, atol=2e-6)
@@ -207,6 +210,15 @@ def test_export_numpy_policy_matches_jax(full_run: Path, root: Path, capsys):
     assert "policy replaced" in capsys.readouterr().out
     assert cli.main(["export", str(full_run), "--out", str(root / "exported")]) == 0
     assert policy_io.same_export(full_run / "policy", root / "exported")
+
+    # train.export_actor = "target" exports the Polyak-averaged actor instead
+    target_cfg = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, export_actor="target"))
+    policy_io.export_params(params, target_cfg, env, root / "exported_target", step=step, env_steps=env_steps)
+    target = np_policy.load(root / "exported_target")
+    assert target.manifest["checkpoint"]["actor"] == "target"
+    want = np.asarray(ddpg.make_policy(params.replace(actor=params.target_actor), cfg.agent)(obs))
+    np.testing.assert_allclose(target(obs), want, atol=2e-6)
+    assert not np.allclose(target(obs), pol(obs), atol=1e-4)  # the target lags the online actor (tau 0.001)
 
 
 def test_export_engine_mujoco_runs_sim_to_sim_check(full_run: Path, capsys):

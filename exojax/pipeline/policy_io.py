@@ -31,14 +31,17 @@ def manifest_extra(cfg: ExperimentConfig, env: Any, *, step: int, env_steps: int
         "env": to_dict(cfg.env),
         "experiment": {"name": cfg.name, "seed": cfg.seed, "config_version": cfg.config_version,
                        "exojax_version": cfg.exojax_version},
-        "checkpoint": {"iteration": int(step), "env_steps": int(env_steps)},
+        "checkpoint": {"iteration": int(step), "env_steps": int(env_steps), "actor": cfg.train.export_actor},
     }
 
 
 def export_params(params: Any, cfg: ExperimentConfig, env: Any, folder: str | Path, *, step: int,
                   env_steps: int) -> Path:
-    """Write one member's unreplicated `ddpg.Params` as a policy folder."""
+    """Write one member's unreplicated `ddpg.Params` as a policy folder (the actor `train.export_actor` names)."""
     from exojax.agents import ddpg
+
+    if cfg.train.export_actor == "target":
+        params = params.replace(actor=params.target_actor)
 
     return ddpg.export_policy(params, cfg.agent, folder,
                               manifest_extra=manifest_extra(cfg, env, step=step, env_steps=env_steps),
