@@ -11,6 +11,10 @@ baseline are read at the same phase (the user walks at the desired cadence), the
 half a cycle later. The end of the cycle is a truncation (`info["truncation"] = 1`, bootstrap);
 a non-finite physics state is a termination, counted in `metrics["failure"]`, and its
 observation / reward are replaced by finite values so no NaN leaves the env.
+
+Training episodes may carry a desired-pattern augmentation (`EnvConfig.augment`: a blend of
+two set patterns plus a per-joint offset); evaluation specs never do, and with it off the
+spec's augmentation fields are None, so the program is the same as without the feature.
 """
 
 from __future__ import annotations
