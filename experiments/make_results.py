@@ -31,9 +31,10 @@ ENTRIES = (
 )
 # Single changes to `default.toml`, one seed each (label, folder under docs/results).
 ABLATIONS = (
-    ("`default.toml` as it is", "default"),
-    ("+ augment: blend, p 0.5", "ablations/augment_blend"),
-    ("+ augment: blend + offset +-10 deg, p 0.6", "ablations/augment_offset"),
+    ("`default.toml`, online actor exported (the run before `export_actor`)", "ablations/online_actor"),
+    ("+ augment: blend, p 0.5 (online actor)", "ablations/augment_blend"),
+    ("+ augment: blend + offset +-10 deg, p 0.6 (online actor)", "ablations/augment_offset"),
+    ("`default.toml` (target actor exported)", "default"),
 )
 # The paper's numbers (its text; the tables did not survive): Stage 1 / Stage 2 overall.
 PAPER = {1: {"hip": None, "knee": 0.47, "ankle": 0.23}, 2: {"hip": None, "knee": 0.53, "ankle": 0.37}}
