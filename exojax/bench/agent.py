@@ -132,9 +132,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="rejax run length per env (doubled for the second timing)")
 
 
-def run(quick: bool = False, timeout: float = 240.0, log=print) -> str:
-    """`exojax bench agent` section: the grid (a small one with quick) as a Markdown report."""
+def run(quick: bool = False, timeout: float = 240.0, log=print, reference_python: str | None = None) -> str:
+    """`exojax bench agent` section: the grid (a small one with quick) as a Markdown report.
+
+    With `reference_python`: the references' setting instead (pendulum, 2 x 256, batch 256,
+    1 / 16 / 128 envs, ddpg and td3) with rejax TD3 rows from that Python, same run.
+    """
     argv = ["--tasks", "pendulum", "--widths", "256", "--batches", "256", "--envs", "1", "16"] if quick else []
+    if reference_python:
+        argv = ["--tasks", "pendulum", "--widths", "256", "--batches", "256", "--envs", "1", "16", "128",
+                "--layers", "2", "--algos", "ddpg", "td3", "--iterations", "1000",
+                "--reference-python", reference_python]
     parser = argparse.ArgumentParser()
     add_arguments(parser)
     return run_grid(parser.parse_args(argv), log=log)

@@ -24,6 +24,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quick", action="store_true", help="fewer batch sizes and steps")
     parser.add_argument("--timeout", type=float, default=240.0, help="seconds per MJX measurement")
     parser.add_argument("--out", type=Path, default=None, help="also write the Markdown report here")
+    parser.add_argument("--reference-python", default=None, metavar="PY",
+                        help="agent section: a Python with rejax installed; adds rejax TD3 rows at the "
+                             "reference setting (docs/benchmarks.md)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -40,7 +43,8 @@ def run(args: argparse.Namespace) -> int:
                       f"does not exist)", file=sys.stderr)
                 continue
             raise
-        reports.append(mod.run(quick=args.quick, timeout=args.timeout, log=print))
+        extra = {"reference_python": args.reference_python} if name == "agent" and args.reference_python else {}
+        reports.append(mod.run(quick=args.quick, timeout=args.timeout, log=print, **extra))
         print()
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
