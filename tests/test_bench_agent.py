@@ -12,8 +12,12 @@ from exojax.bench import agent
 
 def test_reference_without_rejax_names_the_python_and_script():
     # This interpreter has no rejax: the runner must fail loudly, naming what it ran.
-    with pytest.raises(RuntimeError, match=r"rejax_reference\.py.*exit 1"):
+    with pytest.raises(ValueError, match=r"rejax_reference\.py failed \(exit 1\)"):
         agent.run_reference(sys.executable, envs=1, width=8, batch=8, steps=16)
+    with pytest.raises(ValueError, match="cannot import rejax"):
+        agent.check_reference(sys.executable)
+    with pytest.raises(ValueError, match="cannot run it"):
+        agent.check_reference("/nonexistent/python")
 
 
 def test_grid_rows_and_utd():

@@ -160,6 +160,8 @@ def run_grid(args: argparse.Namespace, log=print) -> str:
              f"{devices[0].platform} device(s); {args.layers} hidden layers per network, 1 update per iteration)",
              "", "| library | algo | task | width | batch | envs | UTD | env steps/s | updates/s | compile s |",
              "|---|---|---|---|---|---|---|---|---|---|"]
+    if args.reference_python:
+        check_reference(args.reference_python)
     log("\n".join(lines))
     ratios: list[str] = []
 
@@ -194,6 +196,20 @@ def run_grid(args: argparse.Namespace, log=print) -> str:
     return "\n".join(lines)
 
 
+def check_reference(python: str) -> None:
+    """Fail before any timing when `python` cannot run or cannot import rejax."""
+    import subprocess
+
+    try:
+        proc = subprocess.run([python, "-c", "import rejax, gymnax"], capture_output=True, text=True)
+    except OSError as err:
+        raise ValueError(f"--reference-python {python}: cannot run it ({err})") from None
+    if proc.returncode != 0:
+        last = (proc.stderr.strip().splitlines() or ["?"])[-1]
+        raise ValueError(f"--reference-python {python}: cannot import rejax / gymnax there ({last}); "
+                         "see docs/benchmarks.md for the install line")
+
+
 def run_reference(python: str, envs: int, width: int, batch: int, steps: int) -> dict[str, Any]:
     """rejax TD3 at one setting, timed by `rejax_reference.py` under `python` (a subprocess)."""
     import json
@@ -207,7 +223,7 @@ def run_reference(python: str, envs: int, width: int, batch: int, steps: int) ->
     proc = subprocess.run([python, str(script), setting], capture_output=True, text=True, env=dict(os.environ))
     if proc.returncode != 0:
         tail = "\n".join(proc.stderr.strip().splitlines()[-5:])
-        raise RuntimeError(f"reference run failed ({python} {script.name}, exit {proc.returncode}):\n{tail}")
+        raise ValueError(f"--reference-python {python}: {script.name} failed (exit {proc.returncode}):\n{tail}")
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
