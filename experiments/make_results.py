@@ -88,6 +88,35 @@ def ablation_table() -> list[str]:
     return lines if len(lines) > 3 else []
 
 
+def seed_table() -> list[str]:
+    """`default` (seed 0) and the published seed sweep members: per seed, then mean ± SD across seeds."""
+    import statistics
+    import tomllib
+
+    folders = [(0, RESULTS / "default")]
+    for m in sorted((RESULTS / "default_seeds" / "members").glob("*")):
+        seed = tomllib.loads((m / "config.toml").read_text())["seed"]
+        folders.append((int(seed), m))
+    if len(folders) < 2:
+        return []
+    lines = ["| seed | Stage 1 hip / knee / ankle | Stage 2 hip / knee / ankle |", "|---|---|---|"]
+    per_stage: dict[int, list[dict[str, float]]] = {1: [], 2: []}
+    for seed, folder in folders:
+        cells = []
+        for stage in (1, 2):
+            rows = {r["joint"]: float(r["mae_deg_mean"]) for r in _read(folder / f"stage{stage}_overall.csv")}
+            per_stage[stage].append(rows)
+            cells.append(" / ".join(f"{rows[j]:.2f}" for j in JOINTS))
+        lines.append(f"| {seed} | {cells[0]} | {cells[1]} |")
+    agg = []
+    for stage in (1, 2):
+        vals = per_stage[stage]
+        agg.append(" / ".join(f"{statistics.mean(v[j] for v in vals):.2f} ± {statistics.stdev(v[j] for v in vals):.2f}"
+                              for j in JOINTS))
+    lines.append(f"| mean ± SD over {len(folders)} seeds | {agg[0]} | {agg[1]} |")
+    return lines
+
+
 def speed_table(sub: str, stage: int) -> list[str]:
     """Per speed class MAE (mean ± sd) of one entry."""
     path = RESULTS / sub / f"stage{stage}_by_speed.csv"
@@ -126,6 +155,10 @@ def build() -> str:
     speed = speed_table("default", 1)
     if speed:
         out += speed + [""]
+    seeds = seed_table()
+    if seeds:
+        out += ["`default.toml` over seeds (mean MAE per seed, deg; seeds >= 1 trained as one vmapped "
+                "`exojax sweep`, `docs/results/default_seeds/`):", ""] + seeds + [""]
     ablations = ablation_table()
     if ablations:
         out += ["Ablations (mean MAE, deg; `docs/results/ablations/`):", ""] + ablations + [""]

@@ -1,0 +1,55 @@
+"""Copy a finished `exojax sweep` folder's tables into `docs/results/<name>/` for the README.
+
+Copies the sweep's summary.{csv,md}, members.csv and sweep.toml, and per member its
+config.toml, metrics.csv and the evaluation tables (CSV and Markdown, no figures or
+checkpoints: the repository keeps numbers, not weights, for sweep members). Refuses to
+replace an existing folder unless --force is given.
+
+    python experiments/publish_sweep.py runs/default_seeds default_seeds [--force]
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def main() -> None:
+    """Publish SWEEP as docs/results/NAME."""
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("sweep", type=Path)
+    p.add_argument("name")
+    p.add_argument("--controller", default="policy")
+    p.add_argument("--force", action="store_true")
+    a = p.parse_args()
+    members = sorted((a.sweep / "members").glob("*"), key=lambda d: int(d.name) if d.name.isdigit() else -1)
+    for need in [a.sweep / "summary.csv", a.sweep / "members.csv", *[m / "eval" / a.controller for m in members]]:
+        if not need.exists():
+            raise SystemExit(f"{need} does not exist: is {a.sweep} a finished, evaluated sweep?")
+    if not members:
+        raise SystemExit(f"{a.sweep / 'members'} holds no members")
+    out = ROOT / "docs" / "results" / a.name
+    if out.exists():
+        if not a.force:
+            raise SystemExit(f"{out} exists; pass --force to replace it")
+        shutil.rmtree(out)
+    out.mkdir(parents=True)
+    for f in ("summary.csv", "summary.md", "members.csv", "sweep.toml", "run.json"):
+        if (a.sweep / f).exists():
+            shutil.copy2(a.sweep / f, out / f)
+    for m in members:
+        dest = out / "members" / m.name
+        dest.mkdir(parents=True)
+        for f in ("config.toml", "metrics.csv"):
+            shutil.copy2(m / f, dest / f)
+        for f in sorted((m / "eval" / a.controller).iterdir()):
+            if f.suffix in (".csv", ".md"):
+                shutil.copy2(f, dest / f.name)
+    print(f"published {a.sweep} ({len(members)} members) -> {out}")
+
+
+if __name__ == "__main__":
+    main()
