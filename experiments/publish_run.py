@@ -29,6 +29,17 @@ def _hardware(info: dict) -> str:
     return f"{host['cpus']}-core {host['machine']} CPU, {info.get('devices')} XLA host devices{where}"
 
 
+def fresh_output(name: str, force: bool) -> Path:
+    """An empty docs/results/NAME; an existing one is replaced only with force."""
+    out = ROOT / "docs" / "results" / name
+    if out.exists():
+        if not force:
+            raise SystemExit(f"{out} exists; pass --force to replace it")
+        shutil.rmtree(out)
+    out.mkdir(parents=True)
+    return out
+
+
 def main() -> None:
     """Publish RUN as docs/results/NAME."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -42,12 +53,7 @@ def main() -> None:
     for need in (run / "config.toml", run / "run.json", run / "metrics.csv", ev):
         if not need.exists():
             raise SystemExit(f"{need} does not exist: is {run} a finished, evaluated run?")
-    out = ROOT / "docs" / "results" / a.name
-    if out.exists():
-        if not a.force:
-            raise SystemExit(f"{out} exists; pass --force to replace it")
-        shutil.rmtree(out)
-    out.mkdir(parents=True)
+    out = fresh_output(a.name, a.force)
     for f in ("config.toml", "metrics.csv", "run.json"):
         shutil.copy2(run / f, out / f)
     if (run / "policy").exists():

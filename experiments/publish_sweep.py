@@ -14,7 +14,7 @@ import argparse
 import shutil
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+from publish_run import fresh_output  # noqa: E402  (experiments/ is on sys.path when run as a script)
 
 
 def main() -> None:
@@ -31,12 +31,7 @@ def main() -> None:
             raise SystemExit(f"{need} does not exist: is {a.sweep} a finished, evaluated sweep?")
     if not members:
         raise SystemExit(f"{a.sweep / 'members'} holds no members")
-    out = ROOT / "docs" / "results" / a.name
-    if out.exists():
-        if not a.force:
-            raise SystemExit(f"{out} exists; pass --force to replace it")
-        shutil.rmtree(out)
-    out.mkdir(parents=True)
+    out = fresh_output(a.name, a.force)
     for f in ("summary.csv", "summary.md", "members.csv", "sweep.toml", "run.json"):
         if (a.sweep / f).exists():
             shutil.copy2(a.sweep / f, out / f)
