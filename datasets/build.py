@@ -269,6 +269,35 @@ def build(raw: Path, out: Path) -> dict[str, list[Pattern]]:
         class_rows,
     )
 
+    # -- DESIRED_TRIALS: the same subjects' individual curves, for training only ----------------
+    # The desired set is group means (and mean +- 1 SD): smooth curves that no single person
+    # walks. The individual leg curves they average (same 8 subjects, never a held-out one)
+    # widen the training distribution toward the individual shapes of Stage 2.
+    desired_trials: list[Pattern] = []
+    for tr in trials:
+        cls = [name for name, lo, hi in VH_EDGES if lo <= tr[3] < hi][0]
+        for side, arr in (("R", tr[6]), ("L", tr[7])):
+            desired_trials.append(
+                Pattern(
+                    name=f"WBDS{tr[0]}_{tr[1]}_{side}",
+                    set="desired_trials",
+                    angles_deg=arr,
+                    stride_time_s=round(tr[4], 4),
+                    speed_class=cls,
+                    source="fukuchi2018_treadmill",
+                    subject=f"WBDS{tr[0]}",
+                    statistic="subject",
+                )
+            )
+    log.add(
+        "## Desired trials (training only)",
+        "",
+        f"{len(desired_trials)} individual leg curves ({len(DESIRED_SUBJECTS)} subjects x "
+        f"{len(SPEEDS)} belt speeds x 2 legs) of the desired set's subjects; speed class by v/h; "
+        "stride time as in the desired set (cadence, or the subject fit for T07/T08).",
+        "",
+    )
+
     # -- Emory (Winner 2023) -------------------------------------------------------------------
     from scipy.io import loadmat
 
@@ -439,7 +468,7 @@ def build(raw: Path, out: Path) -> dict[str, list[Pattern]]:
     log.add("## Unseen", "", "Speed class = desired class whose mean stride time is nearest.", "")
     log.table(["name", "class", "stride s", "stride from", "knee peak", "hip ROM", "knee ROM", "ankle ROM"], unseen_rows)
 
-    sets = {"desired": desired, "baseline": baseline, "unseen": unseen}
+    sets = {"desired": desired, "desired_trials": desired_trials, "baseline": baseline, "unseen": unseen}
     summary = []
     for set_name, pats in sets.items():
         for p in pats:

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from exojax.gait import SPEED_CLASSES, load_set
+from exojax.gait import SET_NAMES, SPEED_CLASSES, load_set
 from exojax.paths import REPO_ROOT, datasets_dir
 
 RAW = REPO_ROOT.parent / "shared" / "datasets" / "raw"
@@ -106,7 +106,7 @@ def test_build_reproduces_committed_tables(tmp_path: Path) -> None:
     )
     assert res.returncode == 0, res.stderr
     shipped = datasets_dir()
-    for name in ("desired", "baseline", "unseen"):
+    for name in SET_NAMES:
         built = sorted(f.name for f in (tmp_path / name).iterdir())
         committed = sorted(f.name for f in (shipped / name).iterdir())
         assert built == committed, name

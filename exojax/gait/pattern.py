@@ -27,7 +27,7 @@ JOINTS = ("hip", "knee", "ankle")
 PATTERN_COLUMNS = ("percent", "hip_deg", "knee_deg", "ankle_deg")
 INDEX_COLUMNS = ("name", "file", "stride_time_s", "speed_class", "source", "subject", "statistic")
 STATISTICS = ("mean", "mean-1sd", "mean+1sd", "subject")
-SET_NAMES = ("desired", "baseline", "unseen")
+SET_NAMES = ("desired", "desired_trials", "baseline", "unseen")
 # The paper's classes; any other lower-case identifier is accepted as a labelled extra class.
 SPEED_CLASSES = ("very_slow", "slow", "medium", "fast", "natural")
 
@@ -138,7 +138,7 @@ class PatternSet(Sequence):
 
 
 def resolve_set_folder(name_or_path: str | Path) -> Path:
-    """'desired' | 'baseline' | 'unseen' -> datasets_dir()/<name>; anything else is a folder path."""
+    """A name in SET_NAMES -> datasets_dir()/<name>; anything else is a folder path."""
     if isinstance(name_or_path, str) and name_or_path in SET_NAMES:
         from exojax.paths import datasets_dir
 

@@ -68,7 +68,20 @@ class ExoGaitEnv(Env):
     ):
         self.config = config
         self.model = model if model is not None else build_model(config.model)
-        self.desired_set = desired if desired is not None else gait.load_set(config.desired_set)
+        if desired is None:  # the training distribution: desired_set, plus extras if configured
+            desired = gait.load_set(config.desired_set)
+            self.n_extra_desired = 0
+            if config.extra_desired_set:
+                extra = gait.load_set(config.extra_desired_set)
+                clash = sorted(set(desired.names) & set(extra.names))
+                if clash:
+                    raise ValueError(f"env.extra_desired_set {config.extra_desired_set!r} repeats pattern names of "
+                                     f"env.desired_set {config.desired_set!r}: {clash[:5]}")
+                self.n_extra_desired = len(extra)
+                desired = gait.PatternSet(desired.patterns + extra.patterns, desired.folder, desired.set)
+        else:  # an explicit set (evaluation): exactly these patterns, drawn uniformly
+            self.n_extra_desired = 0
+        self.desired_set = desired
         self.baseline_set = baseline if baseline is not None else gait.load_set(config.baseline_set)
         if len(self.desired_set) == 0 or len(self.baseline_set) == 0:
             raise ValueError(f"empty pattern set: desired {config.desired_set!r} or baseline {config.baseline_set!r}")
@@ -156,8 +169,15 @@ class ExoGaitEnv(Env):
         c = self.config
         k = jax.random.split(rng, 7)
         u = lambda key, lohi: jax.random.uniform(key, (), minval=lohi[0], maxval=lohi[1])
+        n_main = len(self.desired_set) - self.n_extra_desired
+        desired_index = jax.random.randint(k[0], (), 0, n_main)
+        if self.n_extra_desired:  # own key stream: without extras the draws stay as they were
+            ke = jax.random.split(jax.random.fold_in(rng, 0xE7A), 2)
+            extra_index = n_main + jax.random.randint(ke[1], (), 0, self.n_extra_desired)
+            use_extra = jax.random.uniform(ke[0], ()) < c.extra_desired_probability
+            desired_index = jnp.where(use_extra, extra_index, desired_index)
         spec = EpisodeSpec(
-            desired_index=jax.random.randint(k[0], (), 0, len(self.desired_set)),
+            desired_index=desired_index,
             desired_scale=u(k[1], c.scale_range),
             baseline_index=jax.random.randint(k[2], (), 0, len(self.baseline_set)),
             baseline_scale=u(k[3], c.baseline_scale_range),

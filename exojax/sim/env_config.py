@@ -100,6 +100,11 @@ class EnvConfig:
     """Everything that defines an exoskeleton gait training distribution."""
 
     desired_set: str = "desired"  # set name under datasets/ or a folder path
+    # Training-only desired patterns drawn beside desired_set ("" = none), for example
+    # "desired_trials": the individual leg curves behind the desired group means. Evaluation
+    # builds its envs with explicit pattern sets, so these never enter a Stage table.
+    extra_desired_set: str = ""
+    extra_desired_probability: float = 0.5  # share of training episodes drawn from it
     baseline_set: str = "baseline"
     scale_range: tuple[float, float] = (0.5, 1.2)
     baseline_scale_range: tuple[float, float] = (0.5, 1.2)
@@ -134,6 +139,8 @@ class EnvConfig:
                      "failure_error_rad", "contact_threshold"):
             if not getattr(self, name) >= 0.0:
                 raise ValueError(f"env.{name} = {getattr(self, name)}: must be >= 0")
+        if not 0.0 <= self.extra_desired_probability <= 1.0:
+            raise ValueError(f"env.extra_desired_probability = {self.extra_desired_probability}: must lie in [0, 1]")
         if any(w < 0 for w in self.joint_weights):
             raise ValueError(f"env.joint_weights = {self.joint_weights}: must be >= 0")
 
