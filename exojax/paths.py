@@ -14,7 +14,7 @@ REPO_ROOT = Path(__file__).resolve().parents[1]
 
 
 def datasets_dir() -> Path:
-    """The folder holding `desired/`, `baseline/` and `unseen/` pattern sets."""
+    """The folder holding the shipped pattern sets (`gait.SET_NAMES`)."""
     return _existing(Path(os.environ.get("EXOJAX_DATASETS", REPO_ROOT / "datasets")), "EXOJAX_DATASETS")
 
 
