@@ -35,6 +35,8 @@ ABLATIONS = (
     ("+ augment: blend, p 0.5 (online actor)", "ablations/augment_blend"),
     ("+ augment: blend + offset +-10 deg, p 0.6 (online actor)", "ablations/augment_offset"),
     ("`default.toml` (target actor exported)", "default"),
+    ("+ 128 individual training curves (`desired_trials`), half the episodes", "ablations/desired_trials"),
+    ("`default.toml` continued to 2 M env steps (resumed from the 1 M run)", "ablations/steps_2m"),
 )
 # The paper's numbers (its text; the tables did not survive): Stage 1 / Stage 2 overall.
 PAPER = {1: {"hip": None, "knee": 0.47, "ankle": 0.23}, 2: {"hip": None, "knee": 0.53, "ankle": 0.37}}
