@@ -223,10 +223,14 @@ def save_resolved(cfg: ExperimentConfig, path: str | Path) -> Path:
 
 
 def make_env(env_cfg: "EnvConfig") -> "ExoGaitEnv":
-    """The exo gait env of an EnvConfig (builds the model, loads the pattern sets)."""
+    """The training env of an EnvConfig (builds the model, loads the pattern sets; the PD prior when residual)."""
     from exojax.sim.env import ExoGaitEnv
+    from exojax.sim.wrappers import ResidualPDWrapper, residual_prior
 
-    return ExoGaitEnv(env_cfg)
+    env = ExoGaitEnv(env_cfg)
+    if env_cfg.residual.enabled:  # the agent learns a correction to the PD prior
+        env = ResidualPDWrapper(env, residual_prior(env, env_cfg.residual))
+    return env
 
 
 def action_names(env_cfg: "EnvConfig") -> list[str]:

@@ -3,6 +3,10 @@
 `policy(obs)` -> action in [-1, 1] (obs of shape (obs_size,) or (batch, obs_size));
 `policy.torque(obs)` -> action * action scale (e.g. N m per exo joint). The manifest's
 other fields (observation layout, ...) are in `policy.manifest`.
+
+A residual policy (manifest `prior`, type `pd`) returns the total command
+clip(pd + residual_scale * actor, -1, 1), with pd = clip((kp * obs[error_index] - kd *
+obs[velocity_index]) / torque_limit_nm, -1, 1): `apply_prior` is that law.
 """
 
 from __future__ import annotations
@@ -14,6 +18,15 @@ from typing import Any
 import numpy as np
 
 FORMAT = "exojax-policy"
+PRIOR_KEYS = ("kp", "kd", "error_index", "velocity_index", "torque_limit_nm", "residual_scale")
+
+
+def apply_prior(prior: dict[str, Any], obs: Any, residual: Any, xp: Any = np) -> Any:
+    """Total command of a residual policy: clip(pd(obs) + scale * residual, -1, 1) (xp: numpy or jax.numpy)."""
+    err = xp.take(obs, xp.asarray(prior["error_index"]), axis=-1)
+    vel = xp.take(obs, xp.asarray(prior["velocity_index"]), axis=-1)
+    pd = xp.clip((prior["kp"] * err - prior["kd"] * vel) / prior["torque_limit_nm"], -1.0, 1.0)
+    return xp.clip(pd + prior["residual_scale"] * residual, -1.0, 1.0)
 
 
 class Policy:
@@ -35,6 +48,12 @@ class Policy:
         self.action_scale = np.asarray(manifest["action"]["scale"], np.float64)
         self.action_names = list(manifest["action"]["names"])
         self.action_unit = manifest["action"].get("unit", "")
+        self.prior = manifest.get("prior")
+        if self.prior is not None:
+            if self.prior.get("type") != "pd" or any(k not in self.prior for k in PRIOR_KEYS):
+                raise ValueError(f"manifest prior {self.prior}: expected type 'pd' with keys {PRIOR_KEYS}")
+            self.prior = {k: (self.prior[k] if k == "type" else np.asarray(self.prior[k],
+                          np.int64 if k.endswith("index") else np.float64)) for k in ("type", *PRIOR_KEYS)}
 
     def __call__(self, obs: Any) -> np.ndarray:
         """Action(s) in [-1, 1] for one observation or a batch."""
@@ -46,7 +65,10 @@ class Policy:
         for kernel, bias in self.layers[:-1]:
             x = np.maximum(x @ kernel + bias, 0.0)
         kernel, bias = self.layers[-1]
-        return np.tanh(x @ kernel + bias)
+        action = np.tanh(x @ kernel + bias)
+        if self.prior is not None:
+            action = apply_prior(self.prior, np.asarray(obs, np.float64), action)
+        return action
 
     def torque(self, obs: Any) -> np.ndarray:
         """Physical command: action * action scale (N m for the exo policy)."""
@@ -75,3 +97,5 @@ def load(folder: str | Path) -> Policy:
         return Policy(manifest, arrays, folder)
     except KeyError as err:
         raise ValueError(f"{folder}: policy is missing {err}") from None
+    except ValueError as err:
+        raise ValueError(f"{man_path}: {err}") from None

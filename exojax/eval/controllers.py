@@ -28,15 +28,15 @@ import jax.numpy as jnp
 import numpy as np
 from mujoco import mjx
 
+from exojax import policy as np_policy
 from exojax.eval.desired import desired_state
+from exojax.sim import env_config
 from exojax.sim.observation import JOINTS
 
 NAMES = ("zero", "pd", "computed-torque", "policy")
 
-# PD gains per joint (hip, knee, ankle): kp in N m / rad, kd in N m s / rad, from the grid
-# search in `exojax.eval.tune` (docs/results/baselines/pd_grid.csv has every grid point).
-PD_KP = (9600.0, 4800.0, 2400.0)
-PD_KD = (40.0, 10.0, 5.0)
+# PD gains per joint (hip, knee, ankle), from the grid search in `exojax.eval.tune`.
+PD_KP, PD_KD = env_config.PD_KP, env_config.PD_KD
 # Computed-torque feedback per joint: qacc_ref = qdd_des + kp e + kd e_dot with kp = wn^2
 # (1/s^2) and kd = 2 zeta wn (1/s), from the same search on the training patterns.
 CT_WN = (140.0, 140.0, 140.0)
@@ -149,8 +149,6 @@ def computed_torque(env, wn=CT_WN, zeta=CT_ZETA, *, lookahead: float = CT_LOOKAH
 
 def policy_params(folder: str | Path) -> tuple[dict, dict]:
     """Actor arrays (jnp) and the manifest of an exported policy folder (DIR/policy)."""
-    from exojax import policy as np_policy
-
     pol = np_policy.load(folder)
     params = {
         "layers": [(jnp.asarray(k, jnp.float32), jnp.asarray(b, jnp.float32)) for k, b in pol.layers],
@@ -159,6 +157,9 @@ def policy_params(folder: str | Path) -> tuple[dict, dict]:
         "clip": jnp.asarray(pol.obs_clip, jnp.float32),
         "normalize": jnp.asarray(pol.normalize),
     }
+    if pol.prior is not None:
+        params["prior"] = {k: jnp.asarray(v, jnp.int32 if k.endswith("index") else jnp.float32)
+                           for k, v in pol.prior.items() if k != "type"}
     return params, pol.manifest
 
 
@@ -170,7 +171,10 @@ def actor_forward(params: dict, obs: jax.Array) -> jax.Array:
     for kernel, bias in params["layers"][:-1]:
         x = jax.nn.relu(x @ kernel + bias)
     kernel, bias = params["layers"][-1]
-    return jnp.tanh(x @ kernel + bias)
+    action = jnp.tanh(x @ kernel + bias)
+    if "prior" in params:  # a residual policy: the same law as the numpy loader's
+        action = np_policy.apply_prior(params["prior"], obs.astype(jnp.float32), action, jnp)
+    return action
 
 
 def policy(env, folder: str | Path) -> Controller:

@@ -23,7 +23,8 @@ from exojax.experiment import ExperimentConfig, action_names
 
 def manifest_extra(cfg: ExperimentConfig, env: Any, *, step: int, env_steps: int) -> dict[str, Any]:
     """The env-side manifest fields of a run's policy (contract: observation_layout, action_names, ...)."""
-    return {
+    extra = {} if not cfg.env.residual.enabled else {"prior": env.prior}  # a ResidualPDWrapper's
+    return extra | {
         "observation_layout": list(env.observation_layout),
         "action_names": action_names(cfg.env),
         "torque_limit_nm": float(cfg.env.torque_limit),

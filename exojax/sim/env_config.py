@@ -95,6 +95,39 @@ class AugmentConfig:
         return self.probability > 0.0 and (self.blend or self.offset_deg > 0.0)
 
 
+# Joint PD gains per joint (hip, knee, ankle) found by the grid search on the training
+# patterns (`exojax.eval.tune`; every grid point in docs/results/baselines/pd_grid.csv): the
+# `pd` baseline controller and the residual policy's prior.
+PD_KP = (9600.0, 4800.0, 2400.0)  # N m / rad
+PD_KD = (40.0, 10.0, 5.0)  # N m s / rad
+
+
+@dataclasses.dataclass(frozen=True)
+class ResidualConfig:
+    """A residual policy on a PD prior (beyond the paper; off by default).
+
+    On: the exo command is clip(pd(obs) + scale * a, -1, 1), where pd(obs) is the `pd`
+    baseline's action (kp * error - kd * velocity over the torque limit, clipped) and a in
+    [-1, 1] the actor's output. The policy learns a correction to a controller that already
+    tracks, and away from its training data it degrades toward PD instead of toward
+    whatever an MLP extrapolates (measured: the plain policy's Stage 2 ankle errors sit on
+    three patterns where PD holds ~1 deg). The env itself always takes total commands;
+    training wraps it (`ResidualPDWrapper`) and the exported policy carries the prior in its
+    manifest, so `exojax.policy` returns the total command.
+    """
+
+    enabled: bool = False
+    scale: float = 0.5  # the residual's authority, as a fraction of the torque limit
+    kp: tuple[float, float, float] = PD_KP
+    kd: tuple[float, float, float] = PD_KD
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.scale <= 2.0:
+            raise ValueError(f"residual.scale = {self.scale}: must lie in (0, 2]")
+        if any(not g >= 0.0 for g in (*self.kp, *self.kd)):
+            raise ValueError(f"residual.kp = {self.kp}, residual.kd = {self.kd}: gains must be >= 0")
+
+
 @dataclasses.dataclass(frozen=True)
 class EnvConfig:
     """Everything that defines an exoskeleton gait training distribution."""
@@ -123,6 +156,7 @@ class EnvConfig:
     contact_threshold: float = 20.0  # N of vertical force that counts as foot contact
     obs: ObsConfig = ObsConfig()
     augment: AugmentConfig = AugmentConfig()
+    residual: ResidualConfig = ResidualConfig()
     user: UserConfig = UserConfig()
     model: ModelConfig = ModelConfig()
 

@@ -140,3 +140,46 @@ def has_autoreset(env: Env) -> bool:
             return True
         env = getattr(env, "env", None)
     return False
+
+
+def residual_prior(env: Env, residual: Any) -> dict[str, Any]:
+    """The PD prior of a residual policy on the exo env, as the export manifest stores it.
+
+    `residual` is an `EnvConfig.residual`; gains are tiled over the actuated sides, indices
+    point at each actuated joint's `error` and `velocity` observation entries.
+    """
+    names = [e["name"] for e in env.observation_layout]
+    joints = [f"{j}_{s}" for s in env.config.actuated_sides for j in ("hip", "knee", "ankle")]
+    n_sides = len(env.config.actuated_sides)
+    return {
+        "type": "pd",
+        "kp": [float(g) for g in residual.kp] * n_sides,
+        "kd": [float(g) for g in residual.kd] * n_sides,
+        "error_index": [names.index(f"{j}.error") for j in joints],
+        "velocity_index": [names.index(f"{j}.velocity") for j in joints],
+        "torque_limit_nm": float(env.config.torque_limit),
+        "residual_scale": float(residual.scale),
+    }
+
+
+class ResidualPDWrapper(Wrapper):
+    """The agent's action is a residual on a PD prior: the env receives clip(pd(obs) + scale * a, -1, 1).
+
+    The PD term reads the observation the action was chosen on (`state.obs`), so the law is
+    a function of the observation alone and the exported policy reproduces it exactly
+    (`exojax.policy.apply_prior`; `prior` is `residual_prior`'s dict).
+    """
+
+    def __init__(self, env: Env, prior: dict[str, Any]):
+        super().__init__(env)
+        from exojax.policy import PRIOR_KEYS
+
+        self.prior = dict(prior)
+        self._arrays = {k: jnp.asarray(prior[k], jnp.int32 if k.endswith("index") else jnp.float32)
+                        for k in PRIOR_KEYS}
+
+    def step(self, state: State, action: jax.Array) -> State:
+        """Step the env with the total command of `action` on the prior."""
+        from exojax.policy import apply_prior
+
+        return self.env.step(state, apply_prior(self._arrays, state.obs, action, jnp))
