@@ -37,6 +37,7 @@ ABLATIONS = (
     ("`default.toml` (target actor exported)", "default"),
     ("+ 128 individual training curves (`desired_trials`), half the episodes", "ablations/desired_trials"),
     ("`default.toml` continued to 2 M env steps (resumed from the 1 M run)", "ablations/steps_2m"),
+    ("+ residual on the PD prior (`[env.residual]`, scale 0.5)", "ablations/residual_pd"),
 )
 # The paper's numbers (its text; the tables did not survive): Stage 1 / Stage 2 overall.
 PAPER = {1: {"hip": None, "knee": 0.47, "ankle": 0.23}, 2: {"hip": None, "knee": 0.53, "ankle": 0.37}}
