@@ -39,6 +39,7 @@ ABLATIONS = (
     ("`default.toml` continued to 2 M env steps (resumed from the 1 M run)", "ablations/steps_2m"),
     ("+ residual on the PD prior (`[env.residual]`, scale 0.5)", "ablations/residual_pd"),
     ("200 Hz control (`control_dt` 0.005, gamma 0.995, preview 2/4/8 steps: same horizons in s)", "ablations/control_200hz"),
+    ("ankle reward weight 2 (`env.joint_weights` 1 / 1 / 2)", "ablations/ankle_weight2"),
 )
 # The paper's numbers (its text; the tables did not survive): Stage 1 / Stage 2 overall.
 PAPER = {1: {"hip": None, "knee": 0.47, "ankle": 0.23}, 2: {"hip": None, "knee": 0.53, "ankle": 0.37}}
