@@ -1,4 +1,4 @@
-"""Environment wrappers shared by every stream; `AutoResetWrapper` is the training wrapper.
+"""Environment wrappers shared by every stream; `AutoResetWrapper` is the training wrapper (`ResidualPDWrapper`: a PD prior under the action, at the end).
 
 `AutoResetWrapper(env)` wraps ONE (unbatched) brax `Env`; the trainer vmaps it. On the step
 where an episode ends (`state.done == 1`) it
@@ -28,6 +28,8 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 from brax.envs.base import Env, State, Wrapper
+
+from exojax.policy import PRIOR_KEYS, apply_prior
 
 # fold_in constant that derives a reset key from info["rng"]: distinct from any plain
 # `split` the env itself may do on the same key.
@@ -172,14 +174,10 @@ class ResidualPDWrapper(Wrapper):
 
     def __init__(self, env: Env, prior: dict[str, Any]):
         super().__init__(env)
-        from exojax.policy import PRIOR_KEYS
-
         self.prior = dict(prior)
         self._arrays = {k: jnp.asarray(prior[k], jnp.int32 if k.endswith("index") else jnp.float32)
                         for k in PRIOR_KEYS}
 
     def step(self, state: State, action: jax.Array) -> State:
         """Step the env with the total command of `action` on the prior."""
-        from exojax.policy import apply_prior
-
         return self.env.step(state, apply_prior(self._arrays, state.obs, action, jnp))
