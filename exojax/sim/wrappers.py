@@ -1,4 +1,6 @@
-"""Environment wrappers shared by every stream; `AutoResetWrapper` is the training wrapper (`ResidualPDWrapper`: a PD prior under the action, at the end).
+"""Environment wrappers shared by every stream; `AutoResetWrapper` is the training wrapper.
+
+`ResidualPDWrapper` (at the end) puts a PD prior under the agent's action (`env.residual`).
 
 `AutoResetWrapper(env)` wraps ONE (unbatched) brax `Env`; the trainer vmaps it. On the step
 where an episode ends (`state.done == 1`) it
