@@ -21,6 +21,11 @@ FORMAT = "exojax-policy"
 PRIOR_KEYS = ("kp", "kd", "error_index", "velocity_index", "torque_limit_nm", "residual_scale")
 
 
+def prior_arrays(prior: dict[str, Any], xp: Any = np, float_dtype: Any = np.float64) -> dict[str, Any]:
+    """A manifest prior's numeric entries as `xp` arrays: the indices as integers, the rest `float_dtype`."""
+    return {k: xp.asarray(prior[k], xp.int32 if k.endswith("index") else float_dtype) for k in PRIOR_KEYS}
+
+
 def apply_prior(prior: dict[str, Any], obs: Any, residual: Any, xp: Any = np) -> Any:
     """Total command of a residual policy: clip(pd(obs) + scale * residual, -1, 1) (xp: numpy or jax.numpy)."""
     err = xp.take(obs, xp.asarray(prior["error_index"]), axis=-1)
@@ -48,12 +53,11 @@ class Policy:
         self.action_scale = np.asarray(manifest["action"]["scale"], np.float64)
         self.action_names = list(manifest["action"]["names"])
         self.action_unit = manifest["action"].get("unit", "")
-        self.prior = manifest.get("prior")
+        self.prior = manifest.get("prior")  # None, or the manifest's PD prior (a residual policy)
         if self.prior is not None:
             if self.prior.get("type") != "pd" or any(k not in self.prior for k in PRIOR_KEYS):
                 raise ValueError(f"manifest prior {self.prior}: expected type 'pd' with keys {PRIOR_KEYS}")
-            self.prior = {k: (self.prior[k] if k == "type" else np.asarray(self.prior[k],
-                          np.int64 if k.endswith("index") else np.float64)) for k in ("type", *PRIOR_KEYS)}
+            self._prior = prior_arrays(self.prior)
 
     def __call__(self, obs: Any) -> np.ndarray:
         """Action(s) in [-1, 1] for one observation or a batch."""
@@ -67,7 +71,7 @@ class Policy:
         kernel, bias = self.layers[-1]
         action = np.tanh(x @ kernel + bias)
         if self.prior is not None:
-            action = apply_prior(self.prior, np.asarray(obs, np.float64), action)
+            action = apply_prior(self._prior, np.asarray(obs, np.float64), action)
         return action
 
     def torque(self, obs: Any) -> np.ndarray:

@@ -31,7 +31,7 @@ from mujoco import mjx
 from exojax import policy as np_policy
 from exojax.eval.desired import desired_state
 from exojax.sim import env_config
-from exojax.sim.observation import JOINTS
+from exojax.sim.observation import feature_indices
 
 NAMES = ("zero", "pd", "computed-torque", "policy")
 
@@ -59,9 +59,7 @@ class Controller:
 
 def _obs_index(env, feature: str) -> jnp.ndarray:
     """Observation indices of `feature` (e.g. "error") of every actuated joint, in action order."""
-    names = [e["name"] for e in env.observation_layout]
-    sides = env.config.actuated_sides
-    return jnp.asarray([names.index(f"{j}_{s}.{feature}") for s in sides for j in JOINTS])
+    return jnp.asarray(feature_indices(env.observation_layout, env.config.actuated_sides, feature))
 
 
 def _per_action(env, values) -> jnp.ndarray:
@@ -158,8 +156,7 @@ def policy_params(folder: str | Path) -> tuple[dict, dict]:
         "normalize": jnp.asarray(pol.normalize),
     }
     if pol.prior is not None:
-        params["prior"] = {k: jnp.asarray(v, jnp.int32 if k.endswith("index") else jnp.float32)
-                           for k, v in pol.prior.items() if k != "type"}
+        params["prior"] = np_policy.prior_arrays(pol.prior, jnp, jnp.float32)
     return params, pol.manifest
 
 

@@ -19,14 +19,13 @@ from exojax.eval import controllers as C
 from exojax.eval.protocol import Protocol
 from exojax.eval.rollout import RolloutResult, _summarise, episode_keys
 from exojax.sim.native import NativeExoGaitEnv, reset_noise
-from exojax.sim.observation import JOINTS
+from exojax.sim.observation import JOINTS, feature_indices
 
 NativeController = Callable[[np.ndarray, NativeExoGaitEnv], np.ndarray]
 
 
 def _obs_index(env: NativeExoGaitEnv, feature: str) -> np.ndarray:
-    names = [e["name"] for e in env.observation_layout]
-    return np.asarray([names.index(f"{j}_{s}.{feature}") for s in env.config.actuated_sides for j in JOINTS])
+    return np.asarray(feature_indices(env.observation_layout, env.config.actuated_sides, feature))
 
 
 def pd(env: NativeExoGaitEnv, kp=C.PD_KP, kd=C.PD_KD) -> NativeController:
@@ -107,10 +106,7 @@ def run_protocol_native(env: NativeExoGaitEnv, protocol: Protocol, controller: N
         raise ValueError("the native env's desired set is not the protocol's pattern set")
     n = len(protocol)
     keys = episode_keys(seed, key_offset + n)[key_offset:]
-    names = [e["name"] for e in env.observation_layout]
-    sides = env.config.actuated_sides
-    i_ang = np.asarray([names.index(f"{j}_{s}.angle") for s in sides for j in JOINTS])
-    i_goal = np.asarray([names.index(f"{j}_{s}.goal") for s in sides for j in JOINTS])
+    i_ang, i_goal = _obs_index(env, "angle"), _obs_index(env, "goal")
     joints = tuple(env.tracked_names)
     nj = len(joints)
     t_max = int(env.episode_lengths[np.asarray(protocol.desired_index)].max())

@@ -32,7 +32,7 @@ import numpy as np
 from exojax.eval.controllers import Controller
 from exojax.eval.protocol import Protocol
 from exojax.sim.env import EpisodeSpec
-from exojax.sim.observation import JOINTS
+from exojax.sim.observation import JOINTS, feature_indices
 
 
 @dataclass(frozen=True)
@@ -82,10 +82,9 @@ def tracked_names(env) -> tuple[str, ...]:
 
 def make_episode_fn(env, controller_fn, length: int):
     """f(params, spec, key) -> per-episode sums and per-step trajectories of one episode."""
-    names = [e["name"] for e in env.observation_layout]
     sides = env.config.actuated_sides
-    i_ang = jnp.asarray([names.index(f"{j}_{s}.angle") for s in sides for j in JOINTS])
-    i_goal = jnp.asarray([names.index(f"{j}_{s}.goal") for s in sides for j in JOINTS])
+    i_ang = jnp.asarray(feature_indices(env.observation_layout, sides, "angle"))
+    i_goal = jnp.asarray(feature_indices(env.observation_layout, sides, "goal"))
     joints = tracked_names(env)
 
     def episode(params, spec, key):

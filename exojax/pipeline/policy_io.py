@@ -23,7 +23,9 @@ from exojax.experiment import ExperimentConfig, action_names
 
 def manifest_extra(cfg: ExperimentConfig, env: Any, *, step: int, env_steps: int) -> dict[str, Any]:
     """The env-side manifest fields of a run's policy (contract: observation_layout, action_names, ...)."""
-    extra = {} if not cfg.env.residual.enabled else {"prior": env.prior}  # a ResidualPDWrapper's
+    from exojax.sim.wrappers import residual_prior
+
+    extra = {"prior": residual_prior(env, cfg.env.residual)} if cfg.env.residual.enabled else {}
     return extra | {
         "observation_layout": list(env.observation_layout),
         "action_names": action_names(cfg.env),

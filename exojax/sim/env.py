@@ -68,9 +68,9 @@ class ExoGaitEnv(Env):
     ):
         self.config = config
         self.model = model if model is not None else build_model(config.model)
+        self.n_extra_desired = 0  # extras are the last n patterns of desired_set (training only)
         if desired is None:  # the training distribution: desired_set, plus extras if configured
             desired = gait.load_set(config.desired_set)
-            self.n_extra_desired = 0
             if config.extra_desired_set:
                 extra = gait.load_set(config.extra_desired_set)
                 clash = sorted(set(desired.names) & set(extra.names))
@@ -79,8 +79,7 @@ class ExoGaitEnv(Env):
                                      f"env.desired_set {config.desired_set!r}: {clash[:5]}")
                 self.n_extra_desired = len(extra)
                 desired = gait.PatternSet(desired.patterns + extra.patterns, desired.folder, desired.set)
-        else:  # an explicit set (evaluation): exactly these patterns, drawn uniformly
-            self.n_extra_desired = 0
+        # else: an explicit set (evaluation): exactly these patterns, drawn uniformly
         self.desired_set = desired
         self.baseline_set = baseline if baseline is not None else gait.load_set(config.baseline_set)
         if len(self.desired_set) == 0 or len(self.baseline_set) == 0:

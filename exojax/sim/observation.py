@@ -34,6 +34,12 @@ PER_JOINT = (
 )
 
 
+def feature_indices(layout: list[dict[str, str]], sides: tuple[str, ...], feature: str) -> list[int]:
+    """Positions in `layout` of `feature` (e.g. "error") of every actuated joint, in action order."""
+    names = [e["name"] for e in layout]
+    return [names.index(f"{j}_{s}.{feature}") for s in sides for j in JOINTS]
+
+
 def observation_layout(cfg: EnvConfig) -> list[dict[str, str]]:
     """One entry per observation element: {"name": "hip_r.angle", "unit": "rad"}."""
     out = []

@@ -31,7 +31,8 @@ import jax
 import jax.numpy as jnp
 from brax.envs.base import Env, State, Wrapper
 
-from exojax.policy import PRIOR_KEYS, apply_prior
+from exojax.policy import apply_prior, prior_arrays
+from exojax.sim.observation import feature_indices
 
 # fold_in constant that derives a reset key from info["rng"]: distinct from any plain
 # `split` the env itself may do on the same key.
@@ -152,15 +153,13 @@ def residual_prior(env: Env, residual: Any) -> dict[str, Any]:
     `residual` is an `EnvConfig.residual`; gains are tiled over the actuated sides, indices
     point at each actuated joint's `error` and `velocity` observation entries.
     """
-    names = [e["name"] for e in env.observation_layout]
-    joints = [f"{j}_{s}" for s in env.config.actuated_sides for j in ("hip", "knee", "ankle")]
-    n_sides = len(env.config.actuated_sides)
+    sides = env.config.actuated_sides
     return {
         "type": "pd",
-        "kp": [float(g) for g in residual.kp] * n_sides,
-        "kd": [float(g) for g in residual.kd] * n_sides,
-        "error_index": [names.index(f"{j}.error") for j in joints],
-        "velocity_index": [names.index(f"{j}.velocity") for j in joints],
+        "kp": [float(g) for g in residual.kp] * len(sides),
+        "kd": [float(g) for g in residual.kd] * len(sides),
+        "error_index": feature_indices(env.observation_layout, sides, "error"),
+        "velocity_index": feature_indices(env.observation_layout, sides, "velocity"),
         "torque_limit_nm": float(env.config.torque_limit),
         "residual_scale": float(residual.scale),
     }
@@ -176,9 +175,7 @@ class ResidualPDWrapper(Wrapper):
 
     def __init__(self, env: Env, prior: dict[str, Any]):
         super().__init__(env)
-        self.prior = dict(prior)
-        self._arrays = {k: jnp.asarray(prior[k], jnp.int32 if k.endswith("index") else jnp.float32)
-                        for k in PRIOR_KEYS}
+        self._arrays = prior_arrays(prior, jnp, jnp.float32)
 
     def step(self, state: State, action: jax.Array) -> State:
         """Step the env with the total command of `action` on the prior."""
