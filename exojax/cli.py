@@ -21,6 +21,7 @@ COMMANDS: dict[str, str] = {
     "train": "exojax.pipeline.train",
     "export": "exojax.pipeline.export",
     "sweep": "exojax.pipeline.sweep",
+    "ensemble": "exojax.pipeline.ensemble",
 }
 
 

@@ -7,6 +7,12 @@ other fields (observation layout, ...) are in `policy.manifest`.
 A residual policy (manifest `prior`, type `pd`) returns the total command
 clip(pd + residual_scale * actor, -1, 1), with pd = clip((kp * obs[error_index] - kd *
 obs[velocity_index]) / torque_limit_nm, -1, 1): `apply_prior` is that law.
+
+An ensemble folder (manifest format `exojax-policy-ensemble`, written by `exojax ensemble`)
+holds member policy folders `member_<i>/` of the format above; `load` returns an `Ensemble`
+with the same interface, whose action is the mean of its members' actions (each member's
+total command, prior included). Members trained from different seeds fail in different
+places out of their training distribution, so their mean is steadier than any one of them.
 """
 
 from __future__ import annotations
@@ -18,6 +24,7 @@ from typing import Any
 import numpy as np
 
 FORMAT = "exojax-policy"
+ENSEMBLE_FORMAT = "exojax-policy-ensemble"
 PRIOR_KEYS = ("kp", "kd", "error_index", "velocity_index", "torque_limit_nm", "residual_scale")
 
 
@@ -79,19 +86,71 @@ class Policy:
         return self(obs) * self.action_scale
 
 
-def load(folder: str | Path) -> Policy:
-    """Read `folder`/manifest.json and `folder`/actor.npz (pickle disabled)."""
-    folder = Path(folder)
-    man_path, npz_path = folder / "manifest.json", folder / "actor.npz"
-    for p in (man_path, npz_path):
-        if not p.is_file():
-            raise FileNotFoundError(f"policy file {p} does not exist")
+class Ensemble:
+    """Mean of several policies' actions: the same interface as `Policy` (call, torque, sizes, manifest)."""
+
+    def __init__(self, manifest: dict[str, Any], members: list[Policy], folder: Path | None = None) -> None:
+        if not members:
+            raise ValueError("an ensemble needs at least one member")
+        first = members[0]
+        for i, m in enumerate(members[1:], 1):
+            if (m.obs_size, m.action_size) != (first.obs_size, first.action_size):
+                raise ValueError(f"member {i} maps {m.obs_size} -> {m.action_size}, member 0 "
+                                 f"{first.obs_size} -> {first.action_size}")
+            if m.manifest.get("observation_layout") != first.manifest.get("observation_layout"):
+                raise ValueError(f"member {i}'s observation_layout differs from member 0's")
+            if not np.array_equal(m.action_scale, first.action_scale) or m.action_names != first.action_names:
+                raise ValueError(f"member {i}'s action names or scale differ from member 0's")
+        self.manifest = manifest
+        self.folder = folder
+        self.members = members
+        self.obs_size, self.action_size = first.obs_size, first.action_size
+        self.action_scale, self.action_names, self.action_unit = first.action_scale, first.action_names, first.action_unit
+
+    def __call__(self, obs: Any) -> np.ndarray:
+        """Mean of the members' actions (each in [-1, 1], so the mean is too)."""
+        return np.mean([m(obs) for m in self.members], axis=0)
+
+    def torque(self, obs: Any) -> np.ndarray:
+        """Physical command: action * action scale."""
+        return self(obs) * self.action_scale
+
+
+def _read_manifest(folder: Path) -> dict[str, Any]:
+    man_path = folder / "manifest.json"
+    if not man_path.is_file():
+        raise FileNotFoundError(f"policy file {man_path} does not exist")
     try:
         manifest = json.loads(man_path.read_text())
     except json.JSONDecodeError as err:
         raise ValueError(f"{man_path}: not valid JSON: {err}") from None
-    if manifest.get("format") != FORMAT:
-        raise ValueError(f"{man_path}: format is {manifest.get('format')!r}, expected {FORMAT!r}")
+    if not isinstance(manifest, dict) or manifest.get("format") not in (FORMAT, ENSEMBLE_FORMAT):
+        got = manifest.get("format") if isinstance(manifest, dict) else type(manifest).__name__
+        raise ValueError(f"{man_path}: format is {got!r}, expected {FORMAT!r} or {ENSEMBLE_FORMAT!r}")
+    return manifest
+
+
+def load(folder: str | Path) -> Policy | Ensemble:
+    """Read `folder`/manifest.json and `folder`/actor.npz (pickle disabled), or an ensemble's member folders."""
+    folder = Path(folder)
+    manifest = _read_manifest(folder)
+    if manifest["format"] == ENSEMBLE_FORMAT:
+        names = manifest.get("members")
+        if not isinstance(names, list) or not names or not all(isinstance(n, str) and "/" not in n for n in names):
+            raise ValueError(f"{folder / 'manifest.json'}: 'members' must be a non-empty list of member folder names")
+        members = []
+        for name in names:
+            member = load(folder / name)
+            if isinstance(member, Ensemble):
+                raise ValueError(f"{folder / name}: an ensemble member must be a single policy, not an ensemble")
+            members.append(member)
+        try:
+            return Ensemble(manifest, members, folder)
+        except ValueError as err:
+            raise ValueError(f"{folder / 'manifest.json'}: {err}") from None
+    man_path, npz_path = folder / "manifest.json", folder / "actor.npz"
+    if not npz_path.is_file():
+        raise FileNotFoundError(f"policy file {npz_path} does not exist")
     try:
         with np.load(npz_path, allow_pickle=False) as data:
             arrays = {k: data[k] for k in data.files}

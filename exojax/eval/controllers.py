@@ -13,7 +13,7 @@ per-episode params (the PD gain search runs every grid point in one program).
 - `computed-torque`: model-based with the simulator's own model (the upper bound for a
   controller with a perfect model of the exo and body, see `computed_torque`).
 - `policy`: the exported actor (DIR/policy) rebuilt as a jnp MLP, the same forward as
-  the numpy loader `exojax.policy`.
+  the numpy loader `exojax.policy` (an ensemble folder: the mean of its members' actions).
 """
 
 from __future__ import annotations
@@ -145,9 +145,7 @@ def computed_torque(env, wn=CT_WN, zeta=CT_ZETA, *, lookahead: float = CT_LOOKAH
     return Controller("computed-torque", fn, params)
 
 
-def policy_params(folder: str | Path) -> tuple[dict, dict]:
-    """Actor arrays (jnp) and the manifest of an exported policy folder (DIR/policy)."""
-    pol = np_policy.load(folder)
+def _member_params(pol: np_policy.Policy) -> dict:
     params = {
         "layers": [(jnp.asarray(k, jnp.float32), jnp.asarray(b, jnp.float32)) for k, b in pol.layers],
         "mean": jnp.asarray(pol.obs_mean, jnp.float32),
@@ -157,11 +155,25 @@ def policy_params(folder: str | Path) -> tuple[dict, dict]:
     }
     if pol.prior is not None:
         params["prior"] = np_policy.prior_arrays(pol.prior, jnp, jnp.float32)
-    return params, pol.manifest
+    return params
+
+
+def policy_params(folder: str | Path) -> tuple[dict, dict]:
+    """Actor arrays (jnp) and the manifest of an exported policy folder (DIR/policy).
+
+    An ensemble folder gives {"members": [one dict per member]} and the first member's
+    manifest (the one that carries network and observation layout).
+    """
+    pol = np_policy.load(folder)
+    if isinstance(pol, np_policy.Ensemble):
+        return {"members": [_member_params(m) for m in pol.members]}, pol.members[0].manifest
+    return _member_params(pol), pol.manifest
 
 
 def actor_forward(params: dict, obs: jax.Array) -> jax.Array:
-    """The exported actor's deterministic action: exojax.policy's numpy forward in jnp."""
+    """The exported actor's deterministic action: exojax.policy's numpy forward in jnp (ensembles: the mean)."""
+    if "members" in params:
+        return jnp.mean(jnp.stack([actor_forward(p, obs) for p in params["members"]]), axis=0)
     x = obs.astype(jnp.float32)
     normed = jnp.clip((x - params["mean"]) / params["std"], -params["clip"], params["clip"])
     x = jnp.where(params["normalize"], normed, x)
