@@ -6,7 +6,8 @@ other fields (observation layout, ...) are in `policy.manifest`.
 
 A residual policy (manifest `prior`, type `pd`) returns the total command
 clip(pd + residual_scale * actor, -1, 1), with pd = clip((kp * obs[error_index] - kd *
-obs[velocity_index]) / torque_limit_nm, -1, 1): `apply_prior` is that law.
+obs[velocity_index]) / torque_limit_nm, -1, 1) and residual_scale one number or one per
+action: `apply_prior` is that law.
 
 An ensemble folder (manifest format `exojax-policy-ensemble`, written by `exojax ensemble`)
 holds member policy folders `member_<i>/` of the format above; `load` returns an `Ensemble`

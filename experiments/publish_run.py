@@ -3,7 +3,9 @@
 Copies the resolved config, metrics.csv, the exported policy and the evaluation tables and
 figures of one controller, and writes `run_info.json` (env steps, updates, UTD, training
 and compile time, rates, hardware) from the run's own run.json and metrics.csv. Refuses
-to replace an existing `docs/results/<name>/` unless --force is given.
+to replace an existing `docs/results/<name>/` unless --force is given. An ensemble folder
+(`exojax ensemble`: config.toml + policy/, no training of its own) is published without
+metrics and run_info; its policy manifest names the member runs.
 
     python experiments/publish_run.py runs/default default [--controller policy] [--force]
 """
@@ -29,6 +31,11 @@ def _hardware(info: dict) -> str:
     return f"{host['cpus']}-core {host['machine']} CPU, {info.get('devices')} XLA host devices{where}"
 
 
+def _is_ensemble(run: Path) -> bool:
+    man = run / "policy" / "manifest.json"
+    return man.is_file() and json.loads(man.read_text()).get("format") == "exojax-policy-ensemble"
+
+
 def fresh_output(name: str, force: bool) -> Path:
     """An empty docs/results/NAME; an existing one is replaced only with force."""
     out = ROOT / "docs" / "results" / name
@@ -50,6 +57,18 @@ def main() -> None:
     a = p.parse_args()
     run = a.run
     ev = run / "eval" / a.controller
+    if _is_ensemble(run):
+        for need in (run / "config.toml", ev):
+            if not need.exists():
+                raise SystemExit(f"{need} does not exist: is {run} an evaluated ensemble?")
+        out = fresh_output(a.name, a.force)
+        shutil.copy2(run / "config.toml", out / "config.toml")
+        shutil.copytree(run / "policy", out / "policy")
+        for f in sorted(ev.iterdir()):
+            if f.is_file():
+                shutil.copy2(f, out / f.name)
+        print(f"published ensemble {run} -> {out}")
+        return
     for need in (run / "config.toml", run / "run.json", run / "metrics.csv", ev):
         if not need.exists():
             raise SystemExit(f"{need} does not exist: is {run} a finished, evaluated run?")

@@ -117,3 +117,30 @@ def test_bad_prior_and_config(env, tmp_path):
         policy_lib.load(tmp_path)
     with pytest.raises(ValueError, match="residual.scale"):
         ResidualConfig(scale=0.0)
+
+
+def test_per_joint_scale_prior_on_the_ankle_alone(env, tmp_path):
+    """kp = kd = 0 at hip and knee with joint scale 1: those joints are the plain actor's output."""
+    res = ResidualConfig(enabled=True, kp=(0.0, 0.0, 600.0), kd=(0.0, 0.0, 5.0), joint_scale=(1.0, 1.0, 0.5))
+    prior = residual_prior(env, res)
+    assert prior["residual_scale"] == [1.0, 1.0, 0.5]
+    assert residual_prior(env, CFG.residual)["residual_scale"] == 0.5  # one number when all joints share it
+    rng = np.random.default_rng(7)
+    n = env.observation_size
+    kernels = [(rng.normal(0, 0.5, (n, 16)).astype(np.float32), rng.normal(0, 0.1, 16).astype(np.float32)),
+               (rng.normal(0, 0.5, (16, 3)).astype(np.float32), rng.normal(0, 0.1, 3).astype(np.float32))]
+    _write_policy(tmp_path, env, prior, kernels)
+    obs = _obs(env, 40, seed=8)
+    x = obs.astype(np.float64)
+    for w, b in kernels[:-1]:
+        x = np.maximum(x @ w + b, 0.0)
+    actor = np.tanh(x @ kernels[-1][0] + kernels[-1][1])
+    want = actor.copy()
+    want[:, 2] = np.clip(np.clip((600.0 * obs[:, 19] - 5.0 * obs[:, 17]) / 220.0, -1, 1) + 0.5 * actor[:, 2], -1, 1)
+    np.testing.assert_allclose(policy_lib.load(tmp_path)(obs), want, atol=1e-6)
+    ctrl = controllers.policy(env, tmp_path)
+    np.testing.assert_allclose(np.stack([np.asarray(ctrl(jnp.asarray(o), None)) for o in obs]), want, atol=1e-5)
+    with pytest.raises(ValueError, match="joint_scale"):
+        ResidualConfig(joint_scale=(1.0, 0.5))
+    with pytest.raises(ValueError, match="joint_scale"):
+        ResidualConfig(joint_scale=(1.0, 0.0, 0.5))

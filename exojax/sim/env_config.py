@@ -118,12 +118,24 @@ class ResidualConfig:
 
     enabled: bool = False
     scale: float = 0.5  # the residual's authority, as a fraction of the torque limit
+    # Per joint (hip, knee, ankle) instead of `scale` when given, e.g. a prior on the ankle
+    # alone: kp = [0, 0, g], kd = [0, 0, d], joint_scale = [1, 1, 0.5] (hip and knee then act
+    # exactly as a plain policy).
+    joint_scale: tuple[float, ...] = ()
     kp: tuple[float, float, float] = PD_KP
     kd: tuple[float, float, float] = PD_KD
 
     def __post_init__(self) -> None:
         if not 0.0 < self.scale <= 2.0:
             raise ValueError(f"residual.scale = {self.scale}: must lie in (0, 2]")
+        if self.joint_scale and (len(self.joint_scale) != 3 or any(not 0.0 < x <= 2.0 for x in self.joint_scale)):
+            raise ValueError(f"residual.joint_scale = {list(self.joint_scale)}: give 3 values (hip, knee, ankle), "
+                             "each in (0, 2], or leave it empty to use residual.scale")
+
+    @property
+    def scales(self) -> tuple[float, float, float]:
+        """The residual's authority per joint (hip, knee, ankle)."""
+        return tuple(self.joint_scale) if self.joint_scale else (self.scale,) * 3
         if any(not g >= 0.0 for g in (*self.kp, *self.kd)):
             raise ValueError(f"residual.kp = {self.kp}, residual.kd = {self.kd}: gains must be >= 0")
 

@@ -154,6 +154,9 @@ def residual_prior(env: Env, residual: Any) -> dict[str, Any]:
     point at each actuated joint's `error` and `velocity` observation entries.
     """
     sides = env.config.actuated_sides
+    # One number when every joint has the same authority (the manifest of such a policy
+    # reads as before per-joint scales existed); per action otherwise.
+    scale = float(residual.scale) if not residual.joint_scale else [float(x) for x in residual.scales] * len(sides)
     return {
         "type": "pd",
         "kp": [float(g) for g in residual.kp] * len(sides),
@@ -161,7 +164,7 @@ def residual_prior(env: Env, residual: Any) -> dict[str, Any]:
         "error_index": feature_indices(env.observation_layout, sides, "error"),
         "velocity_index": feature_indices(env.observation_layout, sides, "velocity"),
         "torque_limit_nm": float(env.config.torque_limit),
-        "residual_scale": float(residual.scale),
+        "residual_scale": scale,
     }
 
 
