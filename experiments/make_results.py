@@ -24,6 +24,7 @@ JOINTS = ("hip", "knee", "ankle")
 # (label, folder under docs/results) in table order
 ENTRIES = (
     ("DDPG, `default.toml` (ours)", "default"),
+    ("DDPG, `default.toml` x 3 seeds as one ensemble (`exojax ensemble`, mean action)", "default_ensemble3"),
     ("DDPG, `paper.toml`", "paper"),
     ("computed torque (perfect model + PD)", "baselines/computed-torque"),
     ("PD (gains searched on training patterns)", "baselines/pd"),
@@ -40,6 +41,9 @@ ABLATIONS = (
     ("+ residual on the PD prior (`[env.residual]`, scale 0.5)", "ablations/residual_pd"),
     ("200 Hz control (`control_dt` 0.005, gamma 0.995, preview 2/4/8 steps: same horizons in s)", "ablations/control_200hz"),
     ("ankle reward weight 2 (`env.joint_weights` 1 / 1 / 2)", "ablations/ankle_weight2"),
+    ("exploration noise sigma 0.1 (`agent.noise_sigma`, paper 0.3)", "ablations/noise_sigma01"),
+    ("+ residual on a soft PD prior at the ankle alone (kp 600, kd 5, ankle scale 0.5; hip / knee plain)",
+     "ablations/ankle_prior"),
 )
 # The paper's numbers (its text; the tables did not survive): Stage 1 / Stage 2 overall.
 PAPER = {1: {"hip": None, "knee": 0.47, "ankle": 0.23}, 2: {"hip": None, "knee": 0.53, "ankle": 0.37}}
