@@ -84,3 +84,34 @@ def test_native_rollout_is_deterministic(envs):
     for k in a.metrics:
         np.testing.assert_array_equal(a.metrics[k], b.metrics[k])
     assert np.array_equal(a.angle_deg, b.angle_deg, equal_nan=True)
+
+
+def test_foot_force_observation_is_the_grf_in_body_weights():
+    """`obs.foot_force`: the last two entries are the feet's vertical GRF / body weight (r, l)."""
+    from exojax.sim.env_config import ObsConfig
+    from exojax.sim.model import foot_vertical_force_native
+    from exojax.sim.observation import observation_layout
+
+    cfg = EnvConfig(obs=ObsConfig(phase=True, preview_steps=(1,), foot_force=True))
+    layout = observation_layout(cfg)
+    assert [e["name"] for e in layout[-2:]] == ["foot_r.vertical_grf", "foot_l.vertical_grf"]
+    assert len(layout) == len(observation_layout(EnvConfig(obs=ObsConfig(phase=True, preview_steps=(1,))))) + 2
+    model = build_model(cfg.model)
+    desired, baseline = gait.load_set("desired"), gait.load_set("baseline")
+    pats = P.stage_patterns(1, desired)
+    native = NativeExoGaitEnv(cfg, model=model, desired=pats, baseline=baseline)
+    u = cfg.user
+    prot = P.build_protocol(1, pats, baseline, seed=3, kp_range=u.kp_range, kd_range=u.kd_range,
+                            torque_limit_range=u.torque_limit_range, scales=(1.0,), repetitions=1)
+    spec = jax.tree_util.tree_map(lambda x: x[0], specs_of(prot))
+    native.reset_to(spec)
+    loads = []
+    for _ in range(60):
+        obs, _, done, _ = native.step(np.zeros(3))
+        want = foot_vertical_force_native(model, native.data) / model.body_weight
+        np.testing.assert_allclose(obs[-2:], want, rtol=1e-9, atol=1e-12)
+        loads.append(obs[-2:].sum())
+        if done:
+            break
+    # The feet carry what the harness does not (40 % support), on average over the steps.
+    assert 0.5 < np.mean(loads) < 0.75, np.mean(loads)

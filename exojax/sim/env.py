@@ -424,6 +424,8 @@ class ExoGaitEnv(Env):
             parts.append(self._tracked_goal(spec, p)[0])
         if c.obs.other_leg and len(self._sides) == 1:
             parts.append(jnp.stack([d.qpos[self._q_oth], d.qvel[self._v_oth]], axis=-1).reshape(-1))
+        if c.obs.foot_force:
+            parts.append(foot_vertical_force(self.model, d) / self.model.body_weight)
         obs = jnp.concatenate(parts)
         return jnp.where(jnp.isfinite(obs), obs, 0.0)
 

@@ -59,6 +59,11 @@ class ObsConfig:
     phase: bool = False  # sin, cos of the gait phase
     preview_steps: tuple[int, ...] = ()  # goals this many control steps ahead
     other_leg: bool = False  # angle and velocity of the unactuated leg's joints
+    # Vertical ground reaction force under each foot (r, l) in body weights: what a foot-sole
+    # sensor of the exo gives. Stance and swing are different control problems at the ankle
+    # (in stance the foot is held by the floor); without it the policy can only infer the
+    # contact state from the gait phase, whose timing differs from person to person.
+    foot_force: bool = False
 
     def __post_init__(self) -> None:
         if any(k <= 0 for k in self.preview_steps):

@@ -284,6 +284,8 @@ class NativeExoGaitEnv:
             parts.append(self._tracked_goal(phase + ahead * self.control_dt / stride)[0])
         if c.obs.other_leg and len(self._sides) == 1:
             parts.append(np.stack([d.qpos[self._q_oth], d.qvel[self._v_oth]], axis=-1).reshape(-1))
+        if c.obs.foot_force:
+            parts.append(foot_vertical_force_native(self.model, d) / self.model.body_weight)
         obs = np.concatenate(parts)
         return np.where(np.isfinite(obs), obs, 0.0)
 

@@ -15,7 +15,8 @@ Layout `paper` (Rose et al. 2021): for each actuated joint, in the order of
 
 Options beyond the paper, appended in this order: gait phase (sin, cos); for each preview
 step k, the goal k control steps ahead of every actuated joint (rad); the unactuated leg's
-angle and velocity per joint (rad, rad/s).
+angle and velocity per joint (rad, rad/s); the vertical ground reaction force under the right
+and the left foot (body weights).
 """
 
 from __future__ import annotations
@@ -54,4 +55,6 @@ def observation_layout(cfg: EnvConfig) -> list[dict[str, str]]:
         for j in JOINTS:
             out += [{"name": f"{j}_{cfg.other_side}.angle", "unit": "rad"},
                     {"name": f"{j}_{cfg.other_side}.velocity", "unit": "rad/s"}]
+    if cfg.obs.foot_force:
+        out += [{"name": f"foot_{s}.vertical_grf", "unit": "body weight"} for s in ("r", "l")]
     return out
