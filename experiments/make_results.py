@@ -44,6 +44,9 @@ ABLATIONS = (
     ("exploration noise sigma 0.1 (`agent.noise_sigma`, paper 0.3)", "ablations/noise_sigma01"),
     ("+ residual on a soft PD prior at the ankle alone (kp 600, kd 5, ankle scale 0.5; hip / knee plain)",
      "ablations/ankle_prior"),
+    ("no gait phase in the observation (`env.obs.phase = false`; the goal preview stays)", "ablations/no_phase"),
+    ("+ foot-sole force in the observation (`env.obs.foot_force`: vertical GRF per foot / body weight)",
+     "ablations/foot_force"),
 )
 # The paper's numbers (its text; the tables did not survive): Stage 1 / Stage 2 overall.
 PAPER = {1: {"hip": None, "knee": 0.47, "ankle": 0.23}, 2: {"hip": None, "knee": 0.53, "ankle": 0.37}}
