@@ -117,6 +117,8 @@ def test_bad_prior_and_config(env, tmp_path):
         policy_lib.load(tmp_path)
     with pytest.raises(ValueError, match="residual.scale"):
         ResidualConfig(scale=0.0)
+    with pytest.raises(ValueError, match="gains must be >= 0"):
+        ResidualConfig(kp=(9600.0, -1.0, 2400.0))
 
 
 def test_per_joint_scale_prior_on_the_ankle_alone(env, tmp_path):

@@ -136,13 +136,13 @@ class ResidualConfig:
         if self.joint_scale and (len(self.joint_scale) != 3 or any(not 0.0 < x <= 2.0 for x in self.joint_scale)):
             raise ValueError(f"residual.joint_scale = {list(self.joint_scale)}: give 3 values (hip, knee, ankle), "
                              "each in (0, 2], or leave it empty to use residual.scale")
+        if any(not g >= 0.0 for g in (*self.kp, *self.kd)):
+            raise ValueError(f"residual.kp = {self.kp}, residual.kd = {self.kd}: gains must be >= 0")
 
     @property
     def scales(self) -> tuple[float, float, float]:
         """The residual's authority per joint (hip, knee, ankle)."""
         return tuple(self.joint_scale) if self.joint_scale else (self.scale,) * 3
-        if any(not g >= 0.0 for g in (*self.kp, *self.kd)):
-            raise ValueError(f"residual.kp = {self.kp}, residual.kd = {self.kd}: gains must be >= 0")
 
 
 @dataclasses.dataclass(frozen=True)
