@@ -20,6 +20,8 @@ import platform
 import shutil
 from pathlib import Path
 
+from exojax.policy import ENSEMBLE_FORMAT
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -33,7 +35,7 @@ def _hardware(info: dict) -> str:
 
 def _is_ensemble(run: Path) -> bool:
     man = run / "policy" / "manifest.json"
-    return man.is_file() and json.loads(man.read_text()).get("format") == "exojax-policy-ensemble"
+    return man.is_file() and json.loads(man.read_text()).get("format") == ENSEMBLE_FORMAT
 
 
 def fresh_output(name: str, force: bool) -> Path:

@@ -23,11 +23,11 @@ from __future__ import annotations
 import argparse
 import json
 import shutil
-import sys
 import tempfile
 from pathlib import Path
 from typing import Any
 
+from exojax import policy as np_policy
 from exojax.pipeline import runs
 
 HELP = "combine trained runs (or a sweep's members) into one policy: the mean of their actions"
@@ -66,11 +66,8 @@ def member_runs(sources: list[Path]) -> list[Path]:
     return out
 
 
-def build(sources: list[Path], folder: Path) -> dict[str, Any]:
-    """Write the ensemble of `sources` into `folder` (must be empty or missing); returns its manifest."""
-    from exojax import policy as np_policy
-
-    members = member_runs(sources)
+def build(members: list[Path], folder: Path) -> dict[str, Any]:
+    """Write the ensemble of the run folders `members` into `folder` (empty or missing); returns its manifest."""
     cfgs = [runs.read_config(m) for m in members]
     for m, cfg in zip(members[1:], cfgs[1:]):
         diff = [d for d in runs.config_diff(cfgs[0], cfg) if d.startswith(SHARED_PREFIXES)]
@@ -83,6 +80,10 @@ def build(sources: list[Path], folder: Path) -> dict[str, Any]:
         if isinstance(pol, np_policy.Ensemble):
             raise ValueError(f"{m / runs.POLICY} is itself an ensemble: give its member runs instead")
         pols.append(pol)
+    try:  # the members must combine (same layout, actions): checked before anything is written
+        np_policy.Ensemble({}, pols)
+    except ValueError as err:
+        raise ValueError(f"ensemble of {', '.join(map(str, members))}: {err}") from None
     names = [f"member_{i}" for i in range(len(members))]
     manifest = {
         "format": np_policy.ENSEMBLE_FORMAT, "version": 1, "combine": "mean of the members' actions",
@@ -97,7 +98,6 @@ def build(sources: list[Path], folder: Path) -> dict[str, Any]:
     for n, m in zip(names, members):
         shutil.copytree(m / runs.POLICY, policy / n)
     (policy / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
-    np_policy.load(policy)  # the members must combine (same layout, actions): fails here, not at use
     seeds = ", ".join(str(c.seed) for c in cfgs)
     head = (f"# exojax ensemble of {len(members)} runs (seeds {seeds}), the mean of their actions; see policy/manifest.json.\n"
             f"# Below: member 0's resolved config ({members[0] / runs.CONFIG}); env and eval are every member's.\n")
@@ -118,13 +118,13 @@ def write_safely(sources: list[Path], out: Path, *, force: bool = False) -> str:
     with `force` only its `config.toml` and `policy/` are replaced, its `eval/` results go
     (they describe the old ensemble).
     """
-    member_paths = {m.resolve() for m in member_runs(sources)}
-    if out.resolve() in member_paths:
+    members = member_runs(sources)
+    if out.resolve() in {m.resolve() for m in members}:
         raise ValueError(f"--out {out} is one of the ensemble's member runs")
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=".ensemble-", dir=out.parent))
     try:
-        build(sources, tmp)
+        build(members, tmp)
         if not out.exists() or (out.is_dir() and not any(out.iterdir())):
             out.mkdir(parents=True, exist_ok=True)
             for name in (runs.CONFIG, runs.POLICY):
@@ -140,7 +140,7 @@ def write_safely(sources: list[Path], out: Path, *, force: bool = False) -> str:
             raise FileExistsError(f"{out} already holds something else (another run or ensemble); refusing to "
                                   "overwrite it: pass --force to replace its ensemble, or --out another folder")
         if not (out / runs.CONFIG).is_file() or not (have / "manifest.json").is_file() or \
-                json.loads((have / "manifest.json").read_text()).get("format") != "exojax-policy-ensemble":
+                json.loads((have / "manifest.json").read_text()).get("format") != np_policy.ENSEMBLE_FORMAT:
             raise FileExistsError(f"{out} is not an ensemble folder: --force only replaces an ensemble")
         shutil.rmtree(have)
         shutil.rmtree(out / "eval", ignore_errors=True)
@@ -162,5 +162,5 @@ def run(args: argparse.Namespace) -> int:
         summary = evaluate_run(args.out, stages=(1, 2))
         for stage, s in summary["stages"].items():
             mae = ", ".join(f"{r['joint']} {r['mae_deg_mean']:.2f}" for r in s["overall"])
-            print(f"stage {stage}: {s['episodes']} episodes, MAE deg: {mae}", file=sys.stdout)
+            print(f"stage {stage}: {s['episodes']} episodes, MAE deg: {mae}")
     return 0
