@@ -14,6 +14,9 @@ holds member policy folders `member_<i>/` of the format above; `load` returns an
 with the same interface, whose action is the mean of its members' actions (each member's
 total command, prior included). Members trained from different seeds fail in different
 places out of their training distribution, so their mean is steadier than any one of them.
+Members may observe different subsets of one observation (e.g. with and without the gait
+phase): the ensemble's observation is the widest member's layout, and each member reads its
+own entries from it by name (`observation_index`).
 """
 
 from __future__ import annotations
@@ -87,30 +90,71 @@ class Policy:
         return self(obs) * self.action_scale
 
 
+def _layout_names(pol: Policy) -> list[str] | None:
+    layout = pol.manifest.get("observation_layout")
+    return None if layout is None else [e["name"] for e in layout]
+
+
+def observation_index(members: list[Policy]) -> tuple[int, list[np.ndarray | None]]:
+    """The widest member (whose layout holds every member's entries) and each member's entries in it.
+
+    Returns (index of the widest member, per member the positions of its observation entries
+    in the widest layout, or None where the member reads the whole observation). Raises
+    ValueError naming the member when the layouts do not nest (a member observes an entry
+    no other member's layout holds beside the rest).
+    """
+    names = [_layout_names(m) for m in members]
+    if any(n is None for n in names):  # layouts unknown: only equal sizes can be combined
+        for i, m in enumerate(members[1:], 1):
+            if m.obs_size != members[0].obs_size:
+                raise ValueError(f"member {i} observes {m.obs_size} entries, member 0 {members[0].obs_size}, "
+                                 "and a manifest has no observation_layout to match them by")
+        return 0, [None] * len(members)
+    wide = max(range(len(members)), key=lambda i: len(names[i]))
+    pos = {n: j for j, n in enumerate(names[wide])}
+    out: list[np.ndarray | None] = []
+    for i, own in enumerate(names):
+        missing = [n for n in own if n not in pos]
+        if missing:
+            raise ValueError(f"member {i}'s observation_layout has {', '.join(missing[:3])}, which member {wide}'s "
+                             "(the widest) lacks: the members' observations must nest")
+        idx = np.asarray([pos[n] for n in own], np.int64)
+        out.append(None if np.array_equal(idx, np.arange(len(pos))) else idx)
+    return wide, out
+
+
 class Ensemble:
-    """Mean of several policies' actions: the same interface as `Policy` (call, torque, sizes, manifest)."""
+    """Mean of several policies' actions: the same interface as `Policy` (call, torque, sizes, manifest).
+
+    The observation is the widest member's (`observation_layout`); a member with fewer
+    entries gets its own, picked by name.
+    """
 
     def __init__(self, manifest: dict[str, Any], members: list[Policy], folder: Path | None = None) -> None:
         if not members:
             raise ValueError("an ensemble needs at least one member")
         first = members[0]
         for i, m in enumerate(members[1:], 1):
-            if (m.obs_size, m.action_size) != (first.obs_size, first.action_size):
-                raise ValueError(f"member {i} maps {m.obs_size} -> {m.action_size}, member 0 "
-                                 f"{first.obs_size} -> {first.action_size}")
-            if m.manifest.get("observation_layout") != first.manifest.get("observation_layout"):
-                raise ValueError(f"member {i}'s observation_layout differs from member 0's")
+            if m.action_size != first.action_size:
+                raise ValueError(f"member {i} has {m.action_size} actions, member 0 {first.action_size}")
             if not np.array_equal(m.action_scale, first.action_scale) or m.action_names != first.action_names:
                 raise ValueError(f"member {i}'s action names or scale differ from member 0's")
+        wide, self.obs_index = observation_index(members)
+        self.observation_layout = members[wide].manifest.get("observation_layout")
+        if manifest.get("observation_layout", self.observation_layout) != self.observation_layout:
+            raise ValueError(f"the ensemble's observation_layout is not member {wide}'s, the widest member's")
         self.manifest = manifest
         self.folder = folder
         self.members = members
-        self.obs_size, self.action_size = first.obs_size, first.action_size
+        self.obs_size, self.action_size = members[wide].obs_size, first.action_size
         self.action_scale, self.action_names, self.action_unit = first.action_scale, first.action_names, first.action_unit
 
     def __call__(self, obs: Any) -> np.ndarray:
         """Mean of the members' actions (each in [-1, 1], so the mean is too)."""
-        return np.mean([m(obs) for m in self.members], axis=0)
+        x = np.asarray(obs, np.float64)
+        if x.shape[-1] != self.obs_size:
+            raise ValueError(f"observation has {x.shape[-1]} entries, the ensemble expects {self.obs_size}")
+        return np.mean([m(x if idx is None else x[..., idx]) for m, idx in zip(self.members, self.obs_index)], axis=0)
 
     def torque(self, obs: Any) -> np.ndarray:
         """Physical command: action * action scale."""

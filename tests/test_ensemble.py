@@ -133,13 +133,52 @@ def test_broken_ensemble_manifest_names_the_file(env, tmp_path):
     man_path.write_text(json.dumps({**man, "members": ["member_0", "member_9"]}))
     with pytest.raises(FileNotFoundError, match="member_9/manifest.json"):
         policy_lib.load(tmp_path / "ens" / "policy")
-    # A member with another observation layout cannot join.
+    # A member observing an entry that the widest member lacks cannot join.
     m1 = tmp_path / "ens" / "policy" / "member_1" / "manifest.json"
     man_path.write_text(json.dumps(man))
     mm = json.loads(m1.read_text())
-    m1.write_text(json.dumps({**mm, "observation_layout": mm["observation_layout"][::-1]}))
-    with pytest.raises(ValueError, match=r"manifest.json: member 1's observation_layout"):
+    layout = [dict(e) for e in mm["observation_layout"]]
+    layout[3]["name"] = "bogus.entry"
+    m1.write_text(json.dumps({**mm, "observation_layout": layout}))
+    with pytest.raises(ValueError, match=r"manifest.json: member 1's observation_layout has bogus.entry"):
         policy_lib.load(tmp_path / "ens" / "policy")
+
+
+def _with_obs(cfg: ExperimentConfig, **obs) -> ExperimentConfig:
+    return dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, obs=dataclasses.replace(cfg.env.obs, **obs)))
+
+
+def test_members_observing_nested_subsets(env, tmp_path):
+    """A member without the gait phase reads its entries by name from the phase member's observation."""
+    wide_cfg = _with_obs(CFG, phase=True)
+    wide_env = make_env(wide_cfg.env)
+    names = [e["name"] for e in wide_env.observation_layout]
+    assert {"phase.sin", "phase.cos"} <= set(names) and len(names) == env.observation_size + 2
+    narrow = _write_run(tmp_path / "narrow", env, CFG, 0)  # listed first: the config must still be the wide one
+    wide = _write_run(tmp_path / "wide", wide_env, wide_cfg, 1)
+    assert ensemble.write_safely([narrow, wide], tmp_path / "ens") == "written"
+    ens = policy_lib.load(tmp_path / "ens" / "policy")
+    assert ens.obs_size == wide_env.observation_size
+    obs = _obs(wide_env)
+    keep = [i for i, n in enumerate(names) if not n.startswith("phase.")]  # by hand: drop the phase columns
+    want = (policy_lib.load(narrow / "policy")(obs[:, keep]) + policy_lib.load(wide / "policy")(obs)) / 2
+    np.testing.assert_allclose(ens(obs), want, atol=1e-12)
+    ctrl = controllers.policy(wide_env, tmp_path / "ens" / "policy")
+    jax_act = np.stack([np.asarray(ctrl(jnp.asarray(o), None)) for o in obs])
+    np.testing.assert_allclose(jax_act, want, atol=1e-5)
+    assert runs.read_config(tmp_path / "ens").env == wide_cfg.env  # evaluated in the wide member's env
+    man = json.loads((tmp_path / "ens" / "policy" / "manifest.json").read_text())
+    assert man["observation_member"] == "member_1" and man["member_observations"]["member_0"] == keep
+    with pytest.raises(ValueError, match="expects"):
+        ens(obs[:, keep])  # the narrow observation is not the ensemble's
+    with pytest.raises(ValueError, match="policy maps"):
+        controllers.policy(env, tmp_path / "ens" / "policy")
+    # Layouts that do not nest (phase in one, foot force in the other) are refused, nothing written.
+    ff_cfg = _with_obs(CFG, foot_force=True)
+    ff = _write_run(tmp_path / "ff", make_env(ff_cfg.env), ff_cfg, 2)
+    with pytest.raises(ValueError, match="must nest"):
+        ensemble.write_safely([wide, ff], tmp_path / "ens2")
+    assert not (tmp_path / "ens2").exists()
 
 
 def test_cli(env, tmp_path, capsys):

@@ -161,19 +161,28 @@ def _member_params(pol: np_policy.Policy) -> dict:
 def policy_params(folder: str | Path) -> tuple[dict, dict]:
     """Actor arrays (jnp) and the manifest of an exported policy folder (DIR/policy).
 
-    An ensemble folder gives {"members": [one dict per member]} and the first member's
-    manifest (the one that carries network and observation layout).
+    An ensemble folder gives {"members": [one dict per member, with "obs_index" where the
+    member reads a subset of the observation]} and the first member's manifest with the
+    ensemble's observation (size and layout: the widest member's).
     """
     pol = np_policy.load(folder)
     if isinstance(pol, np_policy.Ensemble):
-        return {"members": [_member_params(m) for m in pol.members]}, pol.members[0].manifest
+        members = []
+        for m, idx in zip(pol.members, pol.obs_index):
+            members.append(_member_params(m) | ({} if idx is None else {"obs_index": jnp.asarray(idx, jnp.int32)}))
+        first = pol.members[0].manifest
+        manifest = first | {"network": first["network"] | {"obs_size": pol.obs_size},
+                            "observation_layout": pol.observation_layout}
+        return {"members": members}, manifest
     return _member_params(pol), pol.manifest
 
 
 def actor_forward(params: dict, obs: jax.Array) -> jax.Array:
     """The exported actor's deterministic action: exojax.policy's numpy forward in jnp (ensembles: the mean)."""
     if "members" in params:
-        return jnp.mean(jnp.stack([actor_forward(p, obs) for p in params["members"]]), axis=0)
+        acts = [actor_forward(p, jnp.take(obs, p["obs_index"], axis=-1) if "obs_index" in p else obs)
+                for p in params["members"]]
+        return jnp.mean(jnp.stack(acts), axis=0)
     x = obs.astype(jnp.float32)
     normed = jnp.clip((x - params["mean"]) / params["std"], -params["clip"], params["clip"])
     x = jnp.where(params["normalize"], normed, x)

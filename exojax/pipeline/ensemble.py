@@ -4,11 +4,13 @@
 
 A SOURCE is a run folder (`config.toml` + an exported `policy/`) or a sweep folder (its
 `members/<i>/` runs, in member order). The members must share the env and evaluation
-settings (the observation layout, actions and protocol they are judged on); they may differ
-in seed and agent settings. DIR becomes an evaluable folder: `config.toml` (member 0's, with
-a header naming the ensemble), `policy/` (manifest format `exojax-policy-ensemble`, each
-member's exported policy copied unchanged under `policy/member_<i>/`), so `exojax evaluate
-DIR [--engine mujoco]` and `exojax.policy.load(DIR/policy)` work as for a trained run.
+settings (actions, dynamics and the protocol they are judged on); they may differ in seed
+and agent settings, and in what they observe (`env.obs.*`, e.g. with and without the gait
+phase) when one member's observation holds every other member's entries. DIR becomes an
+evaluable folder: `config.toml` (that widest member's, with a header naming the ensemble),
+`policy/` (manifest format `exojax-policy-ensemble`, each member's exported policy copied
+unchanged under `policy/member_<i>/`), so `exojax evaluate DIR [--engine mujoco]` and
+`exojax.policy.load(DIR/policy)` work as for a trained run.
 
 Why: DDPG's errors on patterns outside its training set differ from seed to seed
 (measured on `default`: the unseen pattern with an ankle MAE > 1.5 deg is AB09 for one seed
@@ -32,6 +34,7 @@ from exojax.pipeline import runs
 
 HELP = "combine trained runs (or a sweep's members) into one policy: the mean of their actions"
 SHARED_PREFIXES = ("env.", "eval.")  # what every member must agree on
+OBSERVATION_PREFIX = "env.obs."  # ... except what they observe, when their layouts nest
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -67,10 +70,16 @@ def member_runs(sources: list[Path]) -> list[Path]:
 
 
 def build(members: list[Path], folder: Path) -> dict[str, Any]:
-    """Write the ensemble of the run folders `members` into `folder` (empty or missing); returns its manifest."""
+    """Write the ensemble of the run folders `members` into `folder` (empty or missing); returns its manifest.
+
+    The members may differ in what they observe (`env.obs.*`) when their observation layouts
+    nest: the ensemble is then evaluated in the widest member's env (its config.toml), and
+    each member reads its own entries from that observation.
+    """
     cfgs = [runs.read_config(m) for m in members]
     for m, cfg in zip(members[1:], cfgs[1:]):
-        diff = [d for d in runs.config_diff(cfgs[0], cfg) if d.startswith(SHARED_PREFIXES)]
+        diff = [d for d in runs.config_diff(cfgs[0], cfg) if d.startswith(SHARED_PREFIXES)
+                and not d.startswith(OBSERVATION_PREFIX)]
         if diff:
             raise ValueError(f"{m / runs.CONFIG}: env / eval settings differ from {members[0] / runs.CONFIG} "
                              f"({'; '.join(diff[:4])}): members of an ensemble must share them")
@@ -80,28 +89,35 @@ def build(members: list[Path], folder: Path) -> dict[str, Any]:
         if isinstance(pol, np_policy.Ensemble):
             raise ValueError(f"{m / runs.POLICY} is itself an ensemble: give its member runs instead")
         pols.append(pol)
-    try:  # the members must combine (same layout, actions): checked before anything is written
-        np_policy.Ensemble({}, pols)
+    try:  # the members must combine (nested layouts, same actions): checked before anything is written
+        combined = np_policy.Ensemble({}, pols)
     except ValueError as err:
         raise ValueError(f"ensemble of {', '.join(map(str, members))}: {err}") from None
+    wide = next(i for i, p in enumerate(pols) if p.manifest.get("observation_layout") == combined.observation_layout)
     names = [f"member_{i}" for i in range(len(members))]
     manifest = {
         "format": np_policy.ENSEMBLE_FORMAT, "version": 1, "combine": "mean of the members' actions",
         "members": names,
         "sources": [{"member": n, "run": str(m), "seed": c.seed, "experiment": c.name,
                      "checkpoint": p.manifest.get("checkpoint")} for n, m, c, p in zip(names, members, cfgs, pols)],
-        "observation_layout": pols[0].manifest.get("observation_layout"),
+        "observation_layout": combined.observation_layout,
         "action": pols[0].manifest["action"],
     }
+    if any(idx is not None for idx in combined.obs_index):
+        manifest["observation_member"] = names[wide]
+        manifest["member_observations"] = {n: None if idx is None else idx.tolist()
+                                           for n, idx in zip(names, combined.obs_index)}
     folder.mkdir(parents=True, exist_ok=True)
     policy = folder / runs.POLICY
     for n, m in zip(names, members):
         shutil.copytree(m / runs.POLICY, policy / n)
     (policy / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
     seeds = ", ".join(str(c.seed) for c in cfgs)
+    shared = "env and eval are every member's" if "observation_member" not in manifest else \
+        "env and eval are every member's but env.obs, where this member observes the most"
     head = (f"# exojax ensemble of {len(members)} runs (seeds {seeds}), the mean of their actions; see policy/manifest.json.\n"
-            f"# Below: member 0's resolved config ({members[0] / runs.CONFIG}); env and eval are every member's.\n")
-    (folder / runs.CONFIG).write_text(head + (members[0] / runs.CONFIG).read_text())
+            f"# Below: member {wide}'s resolved config ({members[wide] / runs.CONFIG}); {shared}.\n")
+    (folder / runs.CONFIG).write_text(head + (members[wide] / runs.CONFIG).read_text())
     return manifest
 
 
