@@ -187,3 +187,28 @@ def test_cli(env, tmp_path, capsys):
     assert "ensemble of 2 runs written" in capsys.readouterr().out
     assert cli.main(["ensemble", str(a), "--out", str(tmp_path / "ens2")]) == 2
     assert "at least 2" in capsys.readouterr().err
+
+
+def test_sweep_ensemble_rows(env, tmp_path, capsys):
+    """`exojax sweep --ensemble`: the members combined into DIR/ensemble, evaluated, summarised as one source."""
+    from exojax.pipeline import sweep
+
+    dirs = [_write_run(tmp_path / "sweep" / "members" / str(i), env, CFG, i) for i in range(3)]
+    seen = []
+
+    def fake_evaluate(folder, stages, controller, engine):  # evaluate_run's result shape
+        seen.append((Path(folder), tuple(stages), controller, engine))
+        return {"stages": {s: {"overall": [{"joint": j, "mae_deg_mean": 0.1 * s + k} for k, j in
+                                           enumerate(("hip", "knee", "ankle"))]} for s in stages}}
+
+    rows = sweep._ensemble_rows(tmp_path / "sweep", dirs, (1, 2), fake_evaluate, ["actor_lr"], lambda msg: None)
+    assert seen == [(tmp_path / "sweep" / "ensemble", (1, 2), "policy", "mjx")]
+    assert len(policy_lib.load(tmp_path / "sweep" / "ensemble" / "policy").members) == 3
+    assert [(r["source"], r["joint"], r["seeds"], r["actor_lr"]) for r in rows[:3]] == [
+        ("ensemble_stage1", j, 3, "all") for j in ("hip", "knee", "ankle")]
+    assert rows[5]["mae_deg_mean"] == pytest.approx(2.2)
+    md = sweep.summary_markdown(rows, ["actor_lr"], "t")
+    assert "| all | ensemble_stage2 | 3 | 0.20 | 1.20 | 2.20 |" in md  # one policy: no SD
+    tiny = Path(__file__).resolve().parents[1] / "experiments" / "tiny.toml"
+    assert cli.main(["sweep", "--config", str(tiny), "--seeds", "0", "--ensemble", "--out", str(tmp_path / "s1")]) == 2
+    assert "--ensemble needs at least 2 members" in capsys.readouterr().err and not (tmp_path / "s1").exists()

@@ -242,7 +242,7 @@ def test_sweep_rejects_structural_grid_keys(capsys):
 def test_sweep_members_and_summary(root: Path):
     out = root / "sweep"
     assert cli.main(["sweep", "--config", str(TINY), "--seeds", "0-1", "--grid", "agent.actor_lr=1e-3,3e-4",
-                     "--out", str(out), "--progress", "lines"]) == 0
+                     "--out", str(out), "--progress", "lines", "--ensemble"]) == 0
     meta = runs.read_run_json(out)
     assert meta["status"] == "complete" and len(meta["members"]) == 4
     for k, m in enumerate(meta["members"]):
@@ -258,3 +258,8 @@ def test_sweep_members_and_summary(root: Path):
     assert "± " in (out / "summary.md").read_text()
     # seed 0 with lr 1e-3 in the sweep trains the same run as `exojax train` alone (up to float rounding)
     assert len(runs.read_csv(out / "members.csv")) == 4
+    ens = np_policy.load(out / "ensemble" / "policy")
+    assert len(ens.members) == 4
+    ens_rows = [r for r in summary if r["source"] == "ensemble_stage1"]
+    assert [r["joint"] for r in ens_rows] == ["hip", "knee", "ankle"] and all(r["seeds"] == "4" for r in ens_rows)
+    assert (out / "ensemble" / "eval" / "policy" / "stage1_overall.csv").is_file()

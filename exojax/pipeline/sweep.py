@@ -6,7 +6,10 @@ the train state, so the chunk is one `pmap(vmap(chunk))`). Member k is a full ru
 `DIR/members/<k>/` (config.toml with its seed and values, metrics.csv, checkpoints/,
 policy/), so `exojax evaluate` / `export` work on it; the sweep then evaluates each member
 and writes `DIR/summary.csv` + `summary.md` (per grid point and joint: mean and SD across
-seeds of the MAE in degrees) and `DIR/members.csv` (one row per member).
+seeds of the MAE in degrees) and `DIR/members.csv` (one row per member). With `--ensemble`
+the members are also combined into `DIR/ensemble/` (`exojax ensemble`: the mean of their
+actions, measured steadier than any one seed out of distribution), evaluated on the same
+stages, and summarised as the sources `ensemble_stage<s>` (grid values "all").
 """
 
 from __future__ import annotations
@@ -35,6 +38,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, default=None, help="sweep folder (default runs/<name>-sweep-<timestamp>)")
     parser.add_argument("--stages", default="1", help="evaluation stages per member, e.g. 1 or 1,2 (default 1)")
     parser.add_argument("--no-eval", action="store_true", help="train and export only; summarise training MAE")
+    parser.add_argument("--ensemble", action="store_true",
+                        help="also combine all members into DIR/ensemble (mean action) and evaluate it")
     parser.add_argument("--progress", choices=["auto", "bar", "lines", "none"], default=None)
 
 
@@ -183,14 +188,16 @@ def summary_markdown(rows: Sequence[dict[str, Any]], grid_names: Sequence[str], 
     for r in rows:
         key = tuple(r[k] for k in grid_names) + (r["source"],)
         line = table.setdefault(key, {**{k: r[k] for k in grid_names}, "source": r["source"], "seeds": r["seeds"]})
-        line[r["joint"]] = ("-" if not math.isfinite(r["mae_deg_mean"]) else
-                            f"{r['mae_deg_mean']:.2f} ± {r['mae_deg_sd']:.2f}")
+        mean, sd = float(r["mae_deg_mean"]), float(r["mae_deg_sd"])
+        line[r["joint"]] = ("-" if not math.isfinite(mean) else f"{mean:.2f}" if not math.isfinite(sd) else
+                            f"{mean:.2f} ± {sd:.2f}")
         if r["joint"] not in joints:
             joints.append(r["joint"])
     cols = [*grid_names, "source", "seeds", *joints]
     fmt = lambda v: f"{v:g}" if isinstance(v, float) else str(v)  # noqa: E731
     lines = [f"# {title}", "", "MAE per joint in degrees: mean ± SD across seeds (source train = the last "
-             "chunk's training episodes; stage1 / stage2 = the evaluation protocol, deterministic policy).", "",
+             "chunk's training episodes; stage1 / stage2 = the evaluation protocol, deterministic policy; "
+             "ensemble_stage<s> = all members' mean action, one policy).", "",
              "| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
     lines += ["| " + " | ".join(fmt(line.get(c, "-")) for c in cols) + " |" for line in table.values()]
     return "\n".join(lines) + "\n"
@@ -208,6 +215,8 @@ def run(args: argparse.Namespace) -> int:
     grid = parse_grid(args.grid, cfg.agent)
     stages = export_cli.parse_stages(args.stages)
     members = members_of(seeds, grid)
+    if args.ensemble and len(members) < 2:
+        raise ValueError(f"--ensemble needs at least 2 members, the sweep has {len(members)}")
     from exojax.pipeline.trainer import check_devices
 
     check_devices(cfg)
@@ -220,11 +229,13 @@ def run(args: argparse.Namespace) -> int:
 
     enable_compile_cache()
     with runs.RunLock(out):
-        return _run_sweep(out, cfg, seeds, grid, members, stages, evaluate=not args.no_eval, progress=args.progress)
+        return _run_sweep(out, cfg, seeds, grid, members, stages, evaluate=not args.no_eval, progress=args.progress,
+                          ensemble=args.ensemble)
 
 
 def _run_sweep(out: Path, cfg: Any, seeds: list[int], grid: list[tuple[str, list[float]]],
-               members: list[dict[str, Any]], stages: tuple[int, ...], *, evaluate: bool, progress: str | None) -> int:
+               members: list[dict[str, Any]], stages: tuple[int, ...], *, evaluate: bool, progress: str | None,
+               ensemble: bool = False) -> int:
     import jax
     import numpy as np
 
@@ -327,6 +338,8 @@ def _run_sweep(out: Path, cfg: Any, seeds: list[int], grid: list[tuple[str, list
         results.append({**mem, "mae": mae, "final_return": last.get("episode_return", math.nan)})
 
     rows = summarize(results, names)
+    if ensemble:
+        rows += _ensemble_rows(out, dirs, stages, evaluate_run, names, log)
     cols = [*names, *SUMMARY_COLUMNS]
     runs.write_csv(out / "summary.csv", rows, cols)
     (out / "summary.md").write_text(summary_markdown(rows, names, f"Sweep {cfg.name}: {len(members)} members"))
@@ -345,3 +358,24 @@ def _run_sweep(out: Path, cfg: Any, seeds: list[int], grid: list[tuple[str, list
     log(f"summary: {out / 'summary.md'}, {out / 'summary.csv'}, {out / 'members.csv'}")
     print((out / "summary.md").read_text(), file=sys.stdout)
     return 0
+
+
+def _ensemble_rows(out: Path, dirs: list[Path], stages: tuple[int, ...], evaluate_run: Any, names: Sequence[str],
+                   log: Any) -> list[dict[str, Any]]:
+    """Combine the members into out/ensemble, evaluate it; its summary rows (source ensemble_stage<s>)."""
+    from exojax.pipeline import ensemble as ensemble_lib
+
+    folder = out / "ensemble"
+    ensemble_lib.write_safely(dirs, folder)
+    log(f"ensemble of {len(dirs)} members: {folder / 'policy'}")
+    if evaluate_run is None:
+        return []
+    res = evaluate_run(folder, stages=stages, controller="policy", engine="mjx")
+    rows = []
+    for s in stages:
+        ov = eval_overall(res, folder, s)
+        for j, v in (ov or {}).items():
+            rows.append({**{k: "all" for k in names}, "source": f"ensemble_stage{s}", "joint": j, "seeds": len(dirs),
+                         "mae_deg_mean": v, "mae_deg_sd": math.nan})
+        log(f"evaluated the ensemble, stage {s}: " + ", ".join(f"{j} {v:.2f}" for j, v in (ov or {}).items()))
+    return rows
