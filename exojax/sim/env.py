@@ -15,6 +15,7 @@ observation / reward are replaced by finite values so no NaN leaves the env.
 Training episodes may carry a desired-pattern augmentation (`EnvConfig.augment`: a blend of
 two set patterns plus a per-joint offset); evaluation specs never do, and with it off the
 spec's augmentation fields are None, so the program is the same as without the feature.
+The same holds for the observed phase's per-episode error (`EnvConfig.obs.phase_noise`).
 """
 
 from __future__ import annotations
@@ -53,6 +54,8 @@ class EpisodeSpec:
     blend_index: jax.Array | None = None
     blend_weight: jax.Array | None = None
     offset: jax.Array | None = None
+    # Error of the observed phase (cycles, training only: `EnvConfig.obs.phase_noise`); None = exact.
+    phase_offset: jax.Array | None = None
 
 
 class ExoGaitEnv(Env):
@@ -184,6 +187,9 @@ class ExoGaitEnv(Env):
             kd=u(k[5], c.user.kd_range),
             user_torque_limit=u(k[6], c.user.torque_limit_range),
         )
+        if c.obs.phase_noise > 0.0:  # own key stream: the draws above stay as they were
+            kp = jax.random.fold_in(rng, 0xF45E)
+            spec = spec.replace(phase_offset=c.obs.phase_noise * jax.random.uniform(kp, (), minval=-1.0, maxval=1.0))
         a = c.augment
         if not a.enabled:
             return spec
@@ -417,7 +423,7 @@ class ExoGaitEnv(Env):
         per_joint = jnp.stack([torque, v, q, v, info["qacc"], goal - q, goal], axis=-1)
         parts = [per_joint.reshape(-1)]
         if c.obs.phase:
-            ang = 2.0 * jnp.pi * phase
+            ang = 2.0 * jnp.pi * (phase if spec.phase_offset is None else phase + spec.phase_offset)
             parts.append(jnp.stack([jnp.sin(ang), jnp.cos(ang)]))
         for ahead in c.obs.preview_steps:
             p = phase + ahead * self.control_dt / info["stride_time"]

@@ -64,10 +64,20 @@ class ObsConfig:
     # (in stance the foot is held by the floor); without it the policy can only infer the
     # contact state from the gait phase, whose timing differs from person to person.
     foot_force: bool = False
+    # Training only: the observed phase is off by a per-episode constant, uniform +-phase_noise
+    # (cycles). A worn exo estimates the phase from its sensors (heel strike, stride time) with
+    # errors of a few % of the cycle, and a policy that times its torques by an exact phase
+    # fails on people whose events come at other phases; the goal and its preview stay exact.
+    # Evaluation specs observe the true phase.
+    phase_noise: float = 0.0
 
     def __post_init__(self) -> None:
         if any(k <= 0 for k in self.preview_steps):
             raise ValueError(f"obs.preview_steps = {self.preview_steps}: steps ahead must be >= 1")
+        if not 0.0 <= self.phase_noise <= 0.5:
+            raise ValueError(f"obs.phase_noise = {self.phase_noise}: must lie in [0, 0.5] (cycles)")
+        if self.phase_noise and not self.phase:
+            raise ValueError("obs.phase_noise > 0 needs obs.phase = true (there is no phase to disturb)")
 
 
 @dataclasses.dataclass(frozen=True)
