@@ -100,13 +100,24 @@ def ablation_table() -> list[str]:
     return lines if len(lines) > 3 else []
 
 
-def seed_table() -> list[str]:
-    """`default` (seed 0) and the published seed sweep members: per seed, then mean ± SD across seeds."""
+# Seed tables: (intro, seed-0 run, sweep of the other seeds), folders under docs/results.
+SEED_TABLES = (
+    ("`default.toml` over seeds (mean MAE per seed, deg; seeds >= 1 trained as one vmapped `exojax sweep`, "
+     "`docs/results/default_seeds/`):", "default", "default_seeds"),
+    ("`default.toml` without the gait phase (`env.obs.phase = false`) over seeds (`docs/results/no_phase_seeds/`):",
+     "ablations/no_phase", "no_phase_seeds"),
+)
+
+
+def seed_table(base: str = "default", sweep: str = "default_seeds") -> list[str]:
+    """A seed-0 run and the published seed sweep members: per seed, then mean ± SD across seeds."""
     import statistics
     import tomllib
 
-    folders = [(0, RESULTS / "default")]
-    for m in sorted((RESULTS / "default_seeds" / "members").glob("*")):
+    if not (RESULTS / base / "stage1_overall.csv").is_file():
+        return []
+    folders = [(0, RESULTS / base)]
+    for m in sorted((RESULTS / sweep / "members").glob("*")):
         seed = tomllib.loads((m / "config.toml").read_text())["seed"]
         folders.append((int(seed), m))
     if len(folders) < 2:
@@ -167,10 +178,10 @@ def build() -> str:
     speed = speed_table("default", 1)
     if speed:
         out += speed + [""]
-    seeds = seed_table()
-    if seeds:
-        out += ["`default.toml` over seeds (mean MAE per seed, deg; seeds >= 1 trained as one vmapped "
-                "`exojax sweep`, `docs/results/default_seeds/`):", ""] + seeds + [""]
+    for intro, base, sweep in SEED_TABLES:
+        seeds = seed_table(base, sweep)
+        if seeds:
+            out += [intro, ""] + seeds + [""]
     ablations = ablation_table()
     if ablations:
         out += ["Ablations (mean MAE, deg; `docs/results/ablations/`):", ""] + ablations + [""]
