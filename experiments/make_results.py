@@ -23,30 +23,37 @@ JOINTS = ("hip", "knee", "ankle")
 
 # (label, folder under docs/results) in table order
 ENTRIES = (
-    ("DDPG, `default.toml` (ours)", "default"),
+    ("DDPG, `default.toml` (ours, seed 0)", "default"),
     ("DDPG, `default.toml` x 3 seeds as one ensemble (`exojax ensemble`, mean action)", "default_ensemble3"),
+    ("DDPG, 3 `default` + 3 with-phase seeds as one ensemble", "mixed_ensemble6"),
+    ("DDPG, `default.toml` with the gait phase (`env.obs.phase = true`, the default until session 6), seed 0",
+     "with_phase"),
+    ("DDPG, with the gait phase x 3 seeds as one ensemble", "with_phase_ensemble3"),
     ("DDPG, `paper.toml`", "paper"),
     ("computed torque (perfect model + PD)", "baselines/computed-torque"),
     ("PD (gains searched on training patterns)", "baselines/pd"),
     ("zero (the user alone)", "baselines/zero"),
 )
-# Single changes to `default.toml`, one seed each (label, folder under docs/results).
+# Single changes to the with-phase default (`default.toml` until session 6), one seed each.
 ABLATIONS = (
-    ("`default.toml`, online actor exported (the run before `export_actor`)", "ablations/online_actor"),
+    ("with-phase default, online actor exported (the run before `export_actor`)", "ablations/online_actor"),
     ("+ augment: blend, p 0.5 (online actor)", "ablations/augment_blend"),
     ("+ augment: blend + offset +-10 deg, p 0.6 (online actor)", "ablations/augment_offset"),
-    ("`default.toml` (target actor exported)", "default"),
+    ("with-phase default (target actor exported)", "with_phase"),
     ("+ 128 individual training curves (`desired_trials`), half the episodes", "ablations/desired_trials"),
-    ("`default.toml` continued to 2 M env steps (resumed from the 1 M run)", "ablations/steps_2m"),
+    ("continued to 2 M env steps (resumed from the 1 M run)", "ablations/steps_2m"),
     ("+ residual on the PD prior (`[env.residual]`, scale 0.5)", "ablations/residual_pd"),
     ("200 Hz control (`control_dt` 0.005, gamma 0.995, preview 2/4/8 steps: same horizons in s)", "ablations/control_200hz"),
     ("ankle reward weight 2 (`env.joint_weights` 1 / 1 / 2)", "ablations/ankle_weight2"),
     ("exploration noise sigma 0.1 (`agent.noise_sigma`, paper 0.3)", "ablations/noise_sigma01"),
     ("+ residual on a soft PD prior at the ankle alone (kp 600, kd 5, ankle scale 0.5; hip / knee plain)",
      "ablations/ankle_prior"),
-    ("no gait phase in the observation (`env.obs.phase = false`; the goal preview stays)", "ablations/no_phase"),
     ("+ foot-sole force in the observation (`env.obs.foot_force`: vertical GRF per foot / body weight)",
      "ablations/foot_force"),
+    ("+ per-episode error of the observed phase, uniform +-0.08 cycles (`env.obs.phase_noise`)",
+     "ablations/phase_noise08"),
+    ("no gait phase in the observation (`env.obs.phase = false`; the goal preview stays): `default.toml` now",
+     "default"),
 )
 # The paper's numbers (its text; the tables did not survive): Stage 1 / Stage 2 overall.
 PAPER = {1: {"hip": None, "knee": 0.47, "ankle": 0.23}, 2: {"hip": None, "knee": 0.53, "ankle": 0.37}}
@@ -85,7 +92,7 @@ def stage_table(stage: int) -> list[str]:
 
 def ablation_table() -> list[str]:
     """Stage 1 and Stage 2 overall MAE of each ablation next to the default it changes."""
-    lines = ["| change to default (seed 0) | Stage 1 hip / knee / ankle | Stage 2 hip / knee / ankle |",
+    lines = ["| change (seed 0) | Stage 1 hip / knee / ankle | Stage 2 hip / knee / ankle |",
              "|---|---|---|"]
     for label, sub in ABLATIONS:
         cells = []
@@ -104,8 +111,8 @@ def ablation_table() -> list[str]:
 SEED_TABLES = (
     ("`default.toml` over seeds (mean MAE per seed, deg; seeds >= 1 trained as one vmapped `exojax sweep`, "
      "`docs/results/default_seeds/`):", "default", "default_seeds"),
-    ("`default.toml` without the gait phase (`env.obs.phase = false`) over seeds (`docs/results/no_phase_seeds/`):",
-     "ablations/no_phase", "no_phase_seeds"),
+    ("With the gait phase (`env.obs.phase = true`, the default until session 6) over seeds "
+     "(`docs/results/with_phase_seeds/`):", "with_phase", "with_phase_seeds"),
 )
 
 
@@ -184,7 +191,7 @@ def build() -> str:
             out += [intro, ""] + seeds + [""]
     ablations = ablation_table()
     if ablations:
-        out += ["Ablations (mean MAE, deg; `docs/results/ablations/`):", ""] + ablations + [""]
+        out += ["Ablations of the with-phase default (mean MAE, deg; `docs/results/ablations/`):", ""] + ablations + [""]
     info = run_info_lines()
     if info:
         out += ["Training cost:", ""] + info + [""]
