@@ -25,6 +25,8 @@ JOINTS = ("hip", "knee", "ankle")
 ENTRIES = (
     ("DDPG, `default.toml` (ours, seed 0)", "default"),
     ("DDPG, `default.toml` x 3 seeds as one ensemble (`exojax ensemble`, mean action)", "default_ensemble3"),
+    ("DDPG, `default.toml` seeds 3-5 as one ensemble (replicate: `exojax sweep --seeds 3-5 --ensemble`)",
+     "default_seeds345_ensemble"),
     ("DDPG, 3 `default` + 3 with-phase seeds as one ensemble", "mixed_ensemble6"),
     ("DDPG, `default.toml` with the gait phase (`env.obs.phase = true`, the default until session 6), seed 0",
      "with_phase"),
@@ -109,24 +111,26 @@ def ablation_table() -> list[str]:
 
 # Seed tables: (intro, seed-0 run, sweep of the other seeds), folders under docs/results.
 SEED_TABLES = (
-    ("`default.toml` over seeds (mean MAE per seed, deg; seeds >= 1 trained as one vmapped `exojax sweep`, "
-     "`docs/results/default_seeds/`):", "default", "default_seeds"),
+    ("`default.toml` over seeds (mean MAE per seed, deg; seeds 1-2 and 3-5 each trained as one vmapped "
+     "`exojax sweep`, `docs/results/default_seeds/`, `docs/results/default_seeds345/`):", "default",
+     ("default_seeds", "default_seeds345")),
     ("With the gait phase (`env.obs.phase = true`, the default until session 6) over seeds "
-     "(`docs/results/with_phase_seeds/`):", "with_phase", "with_phase_seeds"),
+     "(`docs/results/with_phase_seeds/`):", "with_phase", ("with_phase_seeds",)),
 )
 
 
-def seed_table(base: str = "default", sweep: str = "default_seeds") -> list[str]:
-    """A seed-0 run and the published seed sweep members: per seed, then mean ± SD across seeds."""
+def seed_table(base: str = "default", sweeps: tuple[str, ...] = ("default_seeds",)) -> list[str]:
+    """A seed-0 run and the published seed sweeps' members: per seed, then mean ± SD across seeds."""
     import statistics
     import tomllib
 
     if not (RESULTS / base / "stage1_overall.csv").is_file():
         return []
     folders = [(0, RESULTS / base)]
-    for m in sorted((RESULTS / sweep / "members").glob("*")):
-        seed = tomllib.loads((m / "config.toml").read_text())["seed"]
-        folders.append((int(seed), m))
+    for sweep in sweeps:
+        for m in sorted((RESULTS / sweep / "members").glob("*")):
+            seed = tomllib.loads((m / "config.toml").read_text())["seed"]
+            folders.append((int(seed), m))
     if len(folders) < 2:
         return []
     lines = ["| seed | Stage 1 hip / knee / ankle | Stage 2 hip / knee / ankle |", "|---|---|---|"]
