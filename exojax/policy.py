@@ -139,7 +139,8 @@ class Ensemble:
                 raise ValueError(f"member {i} has {m.action_size} actions, member 0 {first.action_size}")
             if not np.array_equal(m.action_scale, first.action_scale) or m.action_names != first.action_names:
                 raise ValueError(f"member {i}'s action names or scale differ from member 0's")
-        wide, self.obs_index = observation_index(members)
+        self.widest, self.obs_index = observation_index(members)
+        wide = self.widest
         self.observation_layout = members[wide].manifest.get("observation_layout")
         if manifest.get("observation_layout", self.observation_layout) != self.observation_layout:
             raise ValueError(f"the ensemble's observation_layout is not member {wide}'s, the widest member's")

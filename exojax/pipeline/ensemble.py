@@ -93,7 +93,7 @@ def build(members: list[Path], folder: Path) -> dict[str, Any]:
         combined = np_policy.Ensemble({}, pols)
     except ValueError as err:
         raise ValueError(f"ensemble of {', '.join(map(str, members))}: {err}") from None
-    wide = next(i for i, p in enumerate(pols) if p.manifest.get("observation_layout") == combined.observation_layout)
+    wide = combined.widest
     names = [f"member_{i}" for i in range(len(members))]
     manifest = {
         "format": np_policy.ENSEMBLE_FORMAT, "version": 1, "combine": "mean of the members' actions",
