@@ -64,6 +64,7 @@ class Policy:
         self.action_scale = np.asarray(manifest["action"]["scale"], np.float64)
         self.action_names = list(manifest["action"]["names"])
         self.action_unit = manifest["action"].get("unit", "")
+        self.observation_layout = manifest.get("observation_layout")  # None in manifests without one
         self.prior = manifest.get("prior")  # None, or the manifest's PD prior (a residual policy)
         if self.prior is not None:
             if self.prior.get("type") != "pd" or any(k not in self.prior for k in PRIOR_KEYS):
@@ -91,8 +92,7 @@ class Policy:
 
 
 def _layout_names(pol: Policy) -> list[str] | None:
-    layout = pol.manifest.get("observation_layout")
-    return None if layout is None else [e["name"] for e in layout]
+    return None if pol.observation_layout is None else [e["name"] for e in pol.observation_layout]
 
 
 def observation_index(members: list[Policy]) -> tuple[int, list[np.ndarray | None]]:
@@ -140,14 +140,13 @@ class Ensemble:
             if not np.array_equal(m.action_scale, first.action_scale) or m.action_names != first.action_names:
                 raise ValueError(f"member {i}'s action names or scale differ from member 0's")
         self.widest, self.obs_index = observation_index(members)
-        wide = self.widest
-        self.observation_layout = members[wide].manifest.get("observation_layout")
+        self.observation_layout = members[self.widest].observation_layout
         if manifest.get("observation_layout", self.observation_layout) != self.observation_layout:
-            raise ValueError(f"the ensemble's observation_layout is not member {wide}'s, the widest member's")
+            raise ValueError(f"the ensemble's observation_layout is not member {self.widest}'s, the widest member's")
         self.manifest = manifest
         self.folder = folder
         self.members = members
-        self.obs_size, self.action_size = members[wide].obs_size, first.action_size
+        self.obs_size, self.action_size = members[self.widest].obs_size, first.action_size
         self.action_scale, self.action_names, self.action_unit = first.action_scale, first.action_names, first.action_unit
 
     def __call__(self, obs: Any) -> np.ndarray:

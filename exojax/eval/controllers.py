@@ -158,23 +158,20 @@ def _member_params(pol: np_policy.Policy) -> dict:
     return params
 
 
-def policy_params(folder: str | Path) -> tuple[dict, dict]:
-    """Actor arrays (jnp) and the manifest of an exported policy folder (DIR/policy).
+def policy_params(folder: str | Path) -> tuple[dict, np_policy.Policy | np_policy.Ensemble]:
+    """Actor arrays (jnp) of an exported policy folder (DIR/policy), and the loaded numpy policy.
 
     An ensemble folder gives {"members": [one dict per member, with "obs_index" where the
-    member reads a subset of the observation]} and the first member's manifest with the
-    ensemble's observation (size and layout: the widest member's).
+    member reads a subset of the observation]}; the numpy `Ensemble` carries the ensemble's
+    observation (size and layout: the widest member's).
     """
     pol = np_policy.load(folder)
     if isinstance(pol, np_policy.Ensemble):
         members = []
         for m, idx in zip(pol.members, pol.obs_index):
             members.append(_member_params(m) | ({} if idx is None else {"obs_index": jnp.asarray(idx, jnp.int32)}))
-        first = pol.members[0].manifest
-        manifest = first | {"network": first["network"] | {"obs_size": pol.obs_size},
-                            "observation_layout": pol.observation_layout}
-        return {"members": members}, manifest
-    return _member_params(pol), pol.manifest
+        return {"members": members}, pol
+    return _member_params(pol), pol
 
 
 def actor_forward(params: dict, obs: jax.Array) -> jax.Array:
@@ -197,12 +194,11 @@ def actor_forward(params: dict, obs: jax.Array) -> jax.Array:
 
 def policy(env, folder: str | Path) -> Controller:
     """The exported policy in `folder`, checked against the env's observation layout."""
-    params, manifest = policy_params(folder)
-    net = manifest["network"]
-    if int(net["obs_size"]) != env.observation_size or int(net["action_size"]) != env.action_size:
-        raise ValueError(f"{folder}: policy maps {net['obs_size']} -> {net['action_size']}, the env has "
+    params, pol = policy_params(folder)
+    if pol.obs_size != env.observation_size or pol.action_size != env.action_size:
+        raise ValueError(f"{folder}: policy maps {pol.obs_size} -> {pol.action_size}, the env has "
                          f"{env.observation_size} observations and {env.action_size} actions")
-    layout = manifest.get("observation_layout")
+    layout = pol.observation_layout
     if layout is not None and [e["name"] for e in layout] != [e["name"] for e in env.observation_layout]:
         raise ValueError(f"{folder}/manifest.json: observation_layout differs from the env's layout")
     return Controller("policy", lambda p, obs, state: actor_forward(p, obs), params)
