@@ -21,6 +21,7 @@ Importing this module does not import jax (the agent and env are imported on use
 from __future__ import annotations
 
 import dataclasses
+import math
 import re
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal, Sequence
@@ -234,8 +235,26 @@ def make_env(env_cfg: "EnvConfig") -> "ExoGaitEnv":
 
 
 def action_names(env_cfg: "EnvConfig") -> list[str]:
-    """Names of the policy's actions, in action order: exo_<joint>_<side> (affected side first)."""
-    return [f"exo_{j}_{s}" for s in env_cfg.actuated_sides for j in ("hip", "knee", "ankle")]
+    """Names of the policy's actions, in action order: exo_<joint>_<side> (affected side first); on the
+    impedance drive with a suffix per driver input: all `.offset` then all `.torque` entries."""
+    names = [f"exo_{j}_{s}" for s in env_cfg.actuated_sides for j in ("hip", "knee", "ankle")]
+    if env_cfg.drive == "torque":
+        return names
+    kinds = env_cfg.driver.action.split("+")
+    return [f"{n}.{k}" for k in kinds for n in names]
+
+
+def action_scales(env_cfg: "EnvConfig") -> tuple[list[float], str]:
+    """Physical value of action +1 per action and the unit: N m (torque drive), or the driver's
+    setpoint offset (rad) and / or feedforward torque (N m) on the impedance drive."""
+    n = 3 * len(env_cfg.actuated_sides)
+    if env_cfg.drive == "torque":
+        return [float(env_cfg.torque_limit)] * n, "N m"
+    d = env_cfg.driver
+    per = {"offset": math.radians(d.offset_range_deg), "torque": float(d.torque_range)}
+    kinds = d.action.split("+")
+    unit = {"offset": "rad", "torque": "N m", "offset+torque": "rad (offsets), N m (torques)"}[d.action]
+    return [per[k] for k in kinds for _ in range(n)], unit
 
 
 def tracked_joints(env_cfg: "EnvConfig") -> list[str]:

@@ -24,17 +24,26 @@ BATCHES = (1, 16, 64, 256, 1024)
 QUICK_BATCHES = (1, 64, 256)
 
 
-def measure_env(batch: int, nsteps: int, repeats: int = 2) -> dict:
+# (drive, physics_dt s, user update_dt s): the drive rows, at one batch size.
+DRIVES = (("torque", 0.005, 0.005), ("impedance", 0.005, 0.005), ("impedance", 0.002, 0.01),
+          ("impedance", 0.001, 0.005))
+DRIVE_BATCH = 64
+
+
+def measure_env(batch: int, nsteps: int, repeats: int = 2, drive: str = "torque", physics_dt: float = 0.005,
+                update_dt: float = 0.005) -> dict:
     """Env control steps/s (random actions, auto-reset on) for `batch` envs, compile apart."""
     import jax
     import jax.numpy as jnp
     import numpy as np
 
     from exojax.sim.env import ExoGaitEnv
-    from exojax.sim.env_config import EnvConfig
+    from exojax.sim.env_config import EnvConfig, UserConfig
+    from exojax.sim.model import ModelConfig
     from exojax.sim.wrappers import AutoResetWrapper
 
-    env = AutoResetWrapper(ExoGaitEnv(EnvConfig()))
+    cfg = EnvConfig(drive=drive, model=ModelConfig(physics_dt=physics_dt), user=UserConfig(update_dt=update_dt))
+    env = AutoResetWrapper(ExoGaitEnv(cfg))
     devices = jax.local_devices()
     ndev = len(devices) if batch % len(devices) == 0 and batch >= len(devices) else 1
     per = batch // ndev
@@ -73,7 +82,7 @@ def measure_env(batch: int, nsteps: int, repeats: int = 2) -> dict:
     }
 
 
-def _env_subprocess(batch: int, nsteps: int, timeout: float) -> dict:
+def _env_subprocess(batch: int, nsteps: int, timeout: float, **options) -> dict:
     env = dict(os.environ)
     env.setdefault("EXOJAX_HOST_DEVICES", str(os.cpu_count() or 1))
     code = (
@@ -82,9 +91,9 @@ def _env_subprocess(batch: int, nsteps: int, timeout: float) -> dict:
         "configure_host_devices()\n"
         "from exojax.bench.env import measure_env\n"
         "a = json.loads(sys.argv[1])\n"
-        "print('RESULT', json.dumps(measure_env(a['batch'], a['nsteps'])))\n"
+        "print('RESULT', json.dumps(measure_env(**a)))\n"
     )
-    arg = json.dumps({"batch": batch, "nsteps": nsteps})
+    arg = json.dumps({"batch": batch, "nsteps": nsteps, **options})
     failed = {"batch": batch, "devices": 0, "steps_per_s": float("nan"), "compile_s": float("nan"),
               "finite": False, "n_substeps": 0}
     try:
@@ -120,6 +129,25 @@ def run(quick: bool = False, timeout: float = 240.0, log=print) -> str:
         note = f" ({e['error']})" if e["error"] else ("" if e["finite"] else " (non-finite!)")
         row = (f"| {batch} | {_fmt(e['steps_per_s'])}{note} | {e['compile_s']:.1f} | {_fmt(bare)} | "
                f"{e['steps_per_s'] / bare:.2f} | {e['devices']} |")
+        lines.append(row)
+        log(row)
+    head = [
+        "",
+        f"### Drives and physics steps (batch {DRIVE_BATCH})",
+        "",
+        "torque = the action held for the control step; impedance = the driver's PD law every physics "
+        "step (implicit damping). The user's torque is recomputed every update_dt.",
+        "",
+        "| drive | physics_dt ms | user update_dt ms | substeps | env steps/s | env compile s |",
+        "|---|---|---|---|---|---|",
+    ]
+    lines += head
+    log("\n".join(head))
+    for drive, dt, upd in DRIVES:
+        e = _env_subprocess(DRIVE_BATCH, nsteps, timeout, drive=drive, physics_dt=dt, update_dt=upd)
+        note = f" ({e['error']})" if e["error"] else ("" if e["finite"] else " (non-finite!)")
+        row = (f"| {drive} | {dt * 1e3:g} | {upd * 1e3:g} | {e['n_substeps']} | {_fmt(e['steps_per_s'])}{note} | "
+               f"{e['compile_s']:.1f} |")
         lines.append(row)
         log(row)
     return "\n".join(lines)

@@ -1,6 +1,6 @@
 """`exojax evaluate`: Stage 1 / Stage 2 tables and figures for a run or a baseline controller.
 
-    exojax evaluate DIR [--stage 1|2|all] [--patterns FOLDER] [--controller policy|pd|computed-torque|zero]
+    exojax evaluate DIR [--stage 1|2|all] [--patterns FOLDER] [--controller policy|pd|computed-torque|oracle|zero]
                         [--engine mjx|mujoco] [--seed N] [--repetitions N]
     exojax evaluate --config experiments/default.toml --controller pd --out DIR [...]
 
@@ -23,7 +23,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--stage", choices=("1", "2", "all"), default="all", help="protocol stage (default: all)")
     parser.add_argument("--patterns", type=Path, default=None,
                         help="pattern folder (dataset format): replaces the unseen set in stage 2, the desired set in stage 1")
-    parser.add_argument("--controller", choices=("policy", "pd", "computed-torque", "zero"), default=None,
+    parser.add_argument("--controller", choices=("policy", "pd", "computed-torque", "oracle", "zero"), default=None,
                         help="controller (default: policy for a run, pd with --config)")
     parser.add_argument("--engine", choices=("mjx", "mujoco"), default="mjx",
                         help="mjx (batched, default) or native mujoco (the exported numpy policy)")

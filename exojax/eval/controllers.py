@@ -14,10 +14,17 @@ per-episode params (the PD gain search runs every grid point in one program).
   controller with a perfect model of the exo and body, see `computed_torque`).
 - `policy`: the exported actor (DIR/policy) rebuilt as a jnp MLP, the same forward as
   the numpy loader `exojax.policy` (an ensemble folder: the mean of its members' actions).
+
+On the impedance drive (`env.drive = "impedance"`) the baselines run inside the physics loop
+as the driver's feedback law, with zero action (`env_config_for`): `pd` is the driver itself,
+`computed-torque` and `oracle` (computed torque that also knows the user's torque) replace
+its PD. `oracle` exists only there: it always runs on the impedance drive. `zero` always runs
+on the torque drive with no torque: the user alone, whatever the drive.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,7 +40,7 @@ from exojax.eval.desired import desired_state
 from exojax.sim import env_config
 from exojax.sim.observation import feature_indices
 
-NAMES = ("zero", "pd", "computed-torque", "policy")
+NAMES = ("zero", "pd", "computed-torque", "oracle", "policy")
 
 # PD gains per joint (hip, knee, ankle), from the grid search in `exojax.eval.tune`.
 PD_KP, PD_KD = env_config.PD_KP, env_config.PD_KD
@@ -204,8 +211,33 @@ def policy(env, folder: str | Path) -> Controller:
     return Controller("policy", lambda p, obs, state: actor_forward(p, obs), params)
 
 
+def env_config_for(name: str, config: env_config.EnvConfig) -> env_config.EnvConfig:
+    """The env a controller is evaluated on: the run's, except zero (torque drive, the user alone)
+    and the physics-rate baselines (the impedance driver's feedback set to the controller)."""
+    if name not in NAMES:
+        raise ValueError(f"controller {name!r}: must be one of {', '.join(NAMES)}")
+    if name == "zero":
+        return dataclasses.replace(config, drive="torque")
+    if name == "oracle" or (name in ("pd", "computed-torque") and config.drive == "impedance"):
+        if name == "pd":
+            drv = dataclasses.replace(config.driver, feedback="pd")
+        else:  # computed torque adds no damping of its own: the exo motors stay plain motors
+            drv = dataclasses.replace(config.driver, feedback=name, damping="explicit")
+        return dataclasses.replace(config, drive="impedance", residual=env_config.ResidualConfig(), driver=drv)
+    return config
+
+
 def make(name: str, env, *, policy_dir: str | Path | None = None) -> Controller:
-    """Controller `name` (one of NAMES) for `env`, with its tuned default parameters."""
+    """Controller `name` (one of NAMES) for `env` (built from `env_config_for(name, ...)`), with its tuned defaults."""
+    if name in ("pd", "computed-torque", "oracle") and env.config.drive == "impedance":
+        feedback = env.config.driver.feedback
+        if feedback != ("pd" if name == "pd" else name):
+            raise ValueError(f"controller {name!r} on the impedance drive needs env.driver.feedback = "
+                             f"{'pd' if name == 'pd' else name!r}, the env has {feedback!r} (use env_config_for)")
+        n = env.action_size
+        return Controller(name, lambda params, obs, state: jnp.zeros((n,), obs.dtype), {})
+    if name == "oracle":
+        raise ValueError("controller 'oracle' runs on the impedance drive only (build its env with env_config_for)")
     if name == "zero":
         return zero(env)
     if name == "pd":

@@ -76,7 +76,14 @@ def computed_torque(env: NativeExoGaitEnv, wn=C.CT_WN, zeta=C.CT_ZETA, *, lookah
 
 
 def make(name: str, env: NativeExoGaitEnv, *, policy_dir: str | Path | None = None) -> NativeController:
-    """Native controller `name` (one of controllers.NAMES)."""
+    """Native controller `name` (one of controllers.NAMES), for an env built from `controllers.env_config_for`."""
+    if env.config.drive == "impedance" and name in ("pd", "computed-torque", "oracle"):
+        if name != "pd" or env.config.driver.feedback != "pd":
+            raise ValueError(f"controller {name!r}: the native twin runs the impedance driver's PD law only "
+                             "(computed torque and the oracle at physics rate are MJX-only; use --engine mjx)")
+        return lambda obs, _env: np.zeros(env.action_size)
+    if name == "oracle":
+        raise ValueError("controller 'oracle' runs on the impedance drive only")
     if name == "zero":
         return lambda obs, _env: np.zeros(env.action_size)
     if name == "pd":

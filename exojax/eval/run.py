@@ -150,9 +150,10 @@ def evaluate(env_config, out_dir: str | Path, *, stages=(1, 2), controller: str 
     from exojax.sim.model import build_model
 
     model = build_model(env_config.model)
+    env_config = C.env_config_for(controller, env_config)  # zero: torque drive; impedance baselines: feedback
     out_dir = Path(out_dir)
     u = env_config.user
-    head = {"controller": controller, "engine": engine, "seed": seed,
+    head = {"controller": controller, "engine": engine, "drive": env_config.drive, "seed": seed,
             "patterns": str(patterns) if patterns is not None else "dataset sets", **(header or {})}
     summary: dict[str, Any] = {"out_dir": str(out_dir), "stages": {}}
     for stage in stages:

@@ -102,6 +102,16 @@ def lookup(table: GaitTable, index: jax.Array, phase: jax.Array) -> tuple[jax.Ar
     return q, qdot
 
 
+def lookup_acceleration(table: GaitTable, index: jax.Array, phase: jax.Array) -> jax.Array:
+    """Desired angular acceleration (3,) rad/s^2 of pattern `index` at `phase`: the spline's second derivative."""
+    u = jnp.mod(phase, 1.0) * N_SEGMENTS
+    k = jnp.clip(jnp.floor(u).astype(jnp.int32), 0, N_SEGMENTS - 1)
+    t = (u - k.astype(u.dtype))[..., None]
+    c = table.coef[index, k]  # (4, 3): q = c0 + c1 t + c2 t^2 + c3 t^3
+    d2q_dt2 = 2.0 * c[2] + 6.0 * c[3] * t
+    return d2q_dt2 * (N_SEGMENTS / table.stride_time[index]) ** 2
+
+
 def scale(q: jax.Array, s: jax.Array) -> jax.Array:
     """Scaled pattern q_s = s * q (neutral standing = 0); apply the same to qdot."""
     return s * q

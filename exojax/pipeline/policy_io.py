@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from exojax.config import to_dict
-from exojax.experiment import ExperimentConfig, action_names
+from exojax.experiment import ExperimentConfig, action_names, action_scales
 
 
 def manifest_extra(cfg: ExperimentConfig, env: Any, *, step: int, env_steps: int) -> dict[str, Any]:
@@ -26,6 +26,15 @@ def manifest_extra(cfg: ExperimentConfig, env: Any, *, step: int, env_steps: int
     from exojax.sim.wrappers import residual_prior
 
     extra = {"prior": residual_prior(env, cfg.env.residual)} if cfg.env.residual.enabled else {}
+    e = cfg.env
+    if e.drive == "impedance":  # what the exo's driver runs under the policy (absent: torque, held)
+        extra["drive"] = {
+            "kind": "impedance",
+            "law": "tau = clip(kp (q_goal(t) + offset - q) + kd (v_goal(t) - v) + tau_ff, +-torque_limit_nm), "
+                   "every physics step; q_goal, v_goal: the scaled desired trajectory at the step's end",
+            "action": e.driver.action, "kp": list(np.tile(e.driver.kp, len(e.actuated_sides))),
+            "kd": list(np.tile(e.driver.kd, len(e.actuated_sides))), "physics_dt_s": float(e.model.physics_dt),
+        }
     return extra | {
         "observation_layout": list(env.observation_layout),
         "action_names": action_names(cfg.env),
@@ -48,8 +57,8 @@ def export_params(params: Any, cfg: ExperimentConfig, env: Any, folder: str | Pa
 
     return ddpg.export_policy(params, cfg.agent, folder,
                               manifest_extra=manifest_extra(cfg, env, step=step, env_steps=env_steps),
-                              action_scale=float(cfg.env.torque_limit), action_names=action_names(cfg.env),
-                              action_unit="N m")
+                              action_scale=action_scales(cfg.env)[0], action_names=action_names(cfg.env),
+                              action_unit=action_scales(cfg.env)[1])
 
 
 def same_export(a: str | Path, b: str | Path) -> bool:

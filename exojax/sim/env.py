@@ -28,10 +28,14 @@ from flax import struct
 from mujoco import mjx
 
 from exojax import gait
+from exojax.gait.table import lookup_acceleration
+from exojax.sim import driver
 from exojax.sim.env_config import EnvConfig
 from exojax.sim.model import ExoModel, build_model, foot_vertical_force
 from exojax.sim.observation import JOINTS, observation_layout
 from exojax.sim.reward import RewardWeights, tracking_reward
+
+CT_PROBE_NM = 10.0  # torque probe of the physics-rate computed torque, N m per tracked dof
 
 
 @struct.dataclass
@@ -89,10 +93,16 @@ class ExoGaitEnv(Env):
             raise ValueError(f"empty pattern set: desired {config.desired_set!r} or baseline {config.baseline_set!r}")
         self.desired = gait.GaitTable.from_set(self.desired_set)
         self.baseline = gait.GaitTable.from_set(self.baseline_set)
-        self.mjx_model = mjx.put_model(self.model.mj_model)
-        self._data0 = mjx.make_data(self.model.mj_model)
+        m = self.model
+        self._exo_act = jnp.asarray(np.concatenate([m.exo_actuator[s] for s in config.actuated_sides]))
+        # The MjModel this env steps (the implicit impedance driver adds its damping to the exo motors).
+        self.mj_model = driver.driven_model(m.mj_model, np.asarray(self._exo_act), config)
+        self.mjx_model = mjx.put_model(self.mj_model)
+        self._data0 = mjx.make_data(self.mj_model)
         self.control_dt = float(self.model.cfg.control_dt)
+        self.physics_dt = float(self.model.cfg.physics_dt)
         self.n_substeps = int(self.model.n_substeps)
+        self._user_every = config.user_substeps
         # Control steps per episode, per desired pattern.
         self.episode_lengths = np.rint(np.asarray(self.desired_set.stride_time_s) / self.control_dt).astype(np.int32)
         if (self.episode_lengths < 2).any():
@@ -107,7 +117,6 @@ class ExoGaitEnv(Env):
         self._v_oth = jnp.asarray(m.qvel_joint[oth])
         self._user_aff = jnp.asarray(m.user_actuator[aff])
         self._user_oth = jnp.asarray(m.user_actuator[oth])
-        self._exo_act = jnp.asarray(np.concatenate([m.exo_actuator[s] for s in self._sides]))
         # joint torque = gear x actuator force; ctrlrange caps the force at model limit / gear
         self._exo_gear = float(config.model.exo_gear)
         if config.torque_limit > config.model.exo_torque_limit:
@@ -127,6 +136,14 @@ class ExoGaitEnv(Env):
             band=float(np.deg2rad(config.band_deg)),
         )
         self._layout = observation_layout(config)
+        kp, kd = driver.joint_gains(config)
+        self._drv_kp, self._drv_kd = jnp.asarray(kp, jnp.float32), jnp.asarray(kd, jnp.float32)
+        wn = np.tile(config.driver.ct_wn, len(self._sides))
+        self._ct_kp = jnp.asarray(wn**2, jnp.float32)
+        self._ct_kd = jnp.asarray(2.0 * np.tile(config.driver.ct_zeta, len(self._sides)) * wn, jnp.float32)
+        self._v_tracked = jnp.asarray(np.concatenate([m.qvel_joint[s] for s in self._sides]))
+        n = len(self._v_tracked)
+        self._ct_probes = jnp.concatenate([jnp.zeros((1, n)), CT_PROBE_NM * jnp.eye(n)])
         self._foot_aff = 0 if aff == "r" else 1
         self._harness = config.model.pelvis == "harness"
         if self._harness:
@@ -143,8 +160,8 @@ class ExoGaitEnv(Env):
 
     @property
     def action_size(self) -> int:
-        """3 (affected leg) or 6 (both legs) exo torques in [-1, 1]."""
-        return 3 * len(self._sides)
+        """Per actuated joint (3 or 6): an exo torque, or the driver's offset and / or torque, in [-1, 1]."""
+        return 3 * len(self._sides) * self.config.actions_per_joint
 
     @property
     def backend(self) -> str:
@@ -234,7 +251,7 @@ class ExoGaitEnv(Env):
             "episode_length": length,
             "stride_time": stride,
             "truncation": jnp.zeros(()),
-            "qacc": jnp.zeros((self.action_size,)),
+            "qacc": jnp.zeros((3 * len(self._sides),)),
             "perturb_torque": jnp.zeros((3,)),
             "perturb_left": jnp.zeros((3,), jnp.int32),
         }
@@ -251,7 +268,8 @@ class ExoGaitEnv(Env):
 
     # ----------------------------------------------------------------- dynamics
     def step(self, state: State, action: jax.Array) -> State:
-        """One control step: exo torques held for `n_substeps` physics steps, user PD inside."""
+        """One control step of `n_substeps` physics steps: the exo torque held (torque drive) or the
+        driver's law evaluated at every physics step (impedance drive); the user's PD inside."""
         c = self.config
         info = state.info
         spec: EpisodeSpec = info["spec"]
@@ -263,20 +281,40 @@ class ExoGaitEnv(Env):
         rng, k_pert = jax.random.split(info["rng"])
         pert_torque, pert_left = self._perturbation(k_pert, info["perturb_torque"], info["perturb_left"])
 
-        exo = jnp.clip(action, -1.0, 1.0) * (c.torque_limit / self._exo_gear)  # actuator ctrl
-        ctrl0 = d0.ctrl.at[self._exo_act].set(exo)
+        if c.drive == "torque":  # the action is the exo torque, held for the control step
+            exo = jnp.clip(action, -1.0, 1.0) * (c.torque_limit / self._exo_gear)  # actuator ctrl
+            ctrl0 = d0.ctrl.at[self._exo_act].set(exo)
+        else:  # the action moves the physics-rate driver's setpoint / adds its feedforward
+            ctrl0 = d0.ctrl
+            cmd = driver.split_action(action, c, jnp)
+        first = k * self.n_substeps  # physics steps before this control step
+        stride = info["stride_time"]
 
-        def substep(_, d):
+        def user_torque(d):
             q_a, v_a = d.qpos[self._q_aff], d.qvel[self._v_aff]
             q_o, v_o = d.qpos[self._q_oth], d.qvel[self._v_oth]
             lim = spec.user_torque_limit
             u_a = jnp.clip(spec.kp * (tgt_b - q_a) + spec.kd * (vtgt_b - v_a), -lim, lim)
             u_a = u_a + pert_torque + self._spasticity(v_a)
             u_o = jnp.clip(spec.kp * (tgt_h - q_o) + spec.kd * (vtgt_h - v_o), -lim, lim)
-            ctrl = ctrl0.at[self._user_aff].set(u_a).at[self._user_oth].set(u_o)
-            return mjx.step(self.mjx_model, d.replace(ctrl=ctrl))
+            return u_a, u_o
 
-        d = jax.lax.fori_loop(0, self.n_substeps, substep, d0)
+        def substep(i, carry):
+            d, u_a, u_o = carry
+            if self._user_every == 1:
+                u_a, u_o = user_torque(d)
+            else:  # the user's torque is recomputed every update_dt and held in between
+                new_a, new_o = user_torque(d)
+                fresh = i % self._user_every == 0
+                u_a, u_o = jnp.where(fresh, new_a, u_a), jnp.where(fresh, new_o, u_o)
+            ctrl = ctrl0.at[self._user_aff].set(u_a).at[self._user_oth].set(u_o)
+            if c.drive == "impedance":
+                phase_i = (first + i + 1) * self.physics_dt / stride  # the end of this physics step
+                ctrl = ctrl.at[self._exo_act].set(self._driver_ctrl(d, ctrl, spec, phase_i, cmd))
+            return mjx.step(self.mjx_model, d.replace(ctrl=ctrl)), u_a, u_o
+
+        zeros3 = jnp.zeros((3,))
+        d, _, _ = jax.lax.fori_loop(0, self.n_substeps, substep, (d0, zeros3, zeros3))
 
         finite = jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel))
         k1 = k + 1
@@ -434,6 +472,44 @@ class ExoGaitEnv(Env):
             parts.append(foot_vertical_force(self.model, d) / self.model.body_weight)
         obs = jnp.concatenate(parts)
         return jnp.where(jnp.isfinite(obs), obs, 0.0)
+
+    def _driver_ctrl(self, d: mjx.Data, ctrl: jax.Array, spec: EpisodeSpec, phase: jax.Array, cmd) -> jax.Array:
+        """Exo actuator ctrl of the physics-rate driver at `phase` (the end of this physics step)."""
+        c = self.config
+        offset, tau_ff = cmd
+        q_goal, v_goal = self._tracked_goal(spec, phase)
+        q_goal = q_goal + offset
+        q, v = self._tracked(d.qpos, velocity=False), self._tracked(d.qvel, velocity=True)
+        if c.driver.feedback == "pd":
+            tau = driver.command(q, v, q_goal, v_goal, 0.0, tau_ff, self._drv_kp, self._drv_kd, c, jnp)
+            return tau / self._exo_gear
+        # Computed torque on the simulator's own model: qacc(tau) = qacc_0 + A tau on the tracked
+        # dofs from one forward per probe (see exojax.eval.controllers.computed_torque, which does
+        # the same at the control rate). The oracle's prediction includes the user's torque.
+        qdd_goal = self._tracked_goal_acceleration(spec, phase)
+        a_ref = qdd_goal + self._ct_kp * (q_goal - q) + self._ct_kd * (v_goal - v)
+        known = ctrl.at[self._exo_act].set(0.0) if c.driver.feedback == "oracle" else jnp.zeros_like(ctrl)
+        d_pred = d.replace(ctrl=known)
+        v_idx = self._v_tracked
+
+        def accel(tau):
+            return mjx.forward(self.mjx_model, d_pred.replace(qfrc_applied=d_pred.qfrc_applied.at[v_idx].set(tau))).qacc[v_idx]
+
+        acc = jax.vmap(accel)(self._ct_probes)
+        a_mat = ((acc[1:] - acc[0]) / CT_PROBE_NM).T
+        tau = jnp.linalg.solve(a_mat, a_ref - acc[0]) + tau_ff
+        tau = jnp.where(jnp.isfinite(tau), tau, 0.0)
+        if c.driver.damping == "explicit":
+            tau = jnp.clip(tau, -c.torque_limit, c.torque_limit)
+        return tau / self._exo_gear
+
+    def _tracked_goal_acceleration(self, spec: EpisodeSpec, phase: jax.Array) -> jax.Array:
+        """Desired accelerations (rad/s^2) of the tracked joints at `phase` (set patterns, no augmentation)."""
+        acc = gait.scale(lookup_acceleration(self.desired, spec.desired_index, phase), spec.desired_scale)
+        if len(self._sides) == 1:
+            return acc
+        other = lookup_acceleration(self.desired, spec.desired_index, phase + 0.5)
+        return jnp.concatenate([acc, gait.scale(other, spec.desired_scale)])
 
     def _perturbation(self, rng: jax.Array, torque: jax.Array, left: jax.Array):
         """Random torque pulses on the affected leg (off when perturbation_torque is 0)."""

@@ -39,6 +39,10 @@ class UserConfig:
     perturbation_duration: float = 0.1  # s
     spasticity_gain: float = 0.0  # N m s / rad beyond the threshold speed; 0 = off
     spasticity_threshold: float = 1.0  # rad/s
+    # The user's torque is recomputed every update_dt seconds and held in between, so the
+    # user is the same person at every physics_dt (it must be a whole multiple of
+    # model.physics_dt and divide model.control_dt). 5 ms: a fast spinal loop.
+    update_dt: float = 0.005
 
     def __post_init__(self) -> None:
         _range("user.kp_range", self.kp_range, 0.0, 1e5)
@@ -49,6 +53,8 @@ class UserConfig:
                 raise ValueError(f"user.{name} = {getattr(self, name)}: must be >= 0")
         if not self.perturbation_duration > 0.0:
             raise ValueError(f"user.perturbation_duration = {self.perturbation_duration}: must be > 0")
+        if not (self.update_dt > 0.0 and math.isfinite(self.update_dt)):
+            raise ValueError(f"user.update_dt = {self.update_dt}: must be a positive number of seconds")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -155,6 +161,66 @@ class ResidualConfig:
         return tuple(self.joint_scale) if self.joint_scale else (self.scale,) * 3
 
 
+# Gains of the physics-rate driver per joint (hip, knee, ankle) for physics_dt = 1 ms:
+# the grid search of `exojax.eval.tune --drive impedance` on the training patterns.
+DRIVER_KP = (100000.0, 50000.0, 50000.0)  # N m / rad
+DRIVER_KD = (300.0, 100.0, 600.0)  # N m s / rad
+
+
+@dataclasses.dataclass(frozen=True)
+class DriverConfig:
+    """The exo's motor driver for `env.drive = "impedance"`: a PD on the desired trajectory
+    run every physics step, the policy's action a setpoint offset and / or a feedforward torque.
+
+    tau = clip(kp (q_goal(t) + offset - q) + kd (v_goal(t) - v) + tau_ff, +-torque limit), with
+    q_goal, v_goal the scaled desired pattern at the end of the physics step. The action of a
+    joint maps [-1, 1] to +-offset_range_deg and / or +-torque_range (`action`); with
+    "offset+torque" the action vector is all offsets, then all torques. `damping = "implicit"`
+    puts the -kd v term into the exo actuator's velocity bias, which MuJoCo's implicitfast
+    integrator treats implicitly (stable at any kd); "explicit" evaluates it with the rest.
+    """
+
+    action: Literal["offset", "torque", "offset+torque"] = "offset"
+    offset_range_deg: float = 2.0
+    torque_range: float = 50.0  # N m
+    kp: tuple[float, float, float] = DRIVER_KP
+    kd: tuple[float, float, float] = DRIVER_KD
+    damping: Literal["implicit", "explicit"] = "implicit"
+    # The feedback law the driver runs. "pd" (above) is what a policy stands on; the
+    # model-based baselines run at the same rate: "computed-torque" (the simulator's own
+    # model, the user's torque unknown) and "oracle" (computed torque that also knows the
+    # user's torque at each physics step: the floor of a model-based controller here).
+    # Computed torque: qacc_ref = qdd_goal + wn^2 (q_goal - q) + 2 zeta wn (v_goal - v).
+    feedback: Literal["pd", "computed-torque", "oracle"] = "pd"
+    ct_wn: tuple[float, float, float] = (200.0, 200.0, 200.0)  # rad/s
+    ct_zeta: tuple[float, float, float] = (1.0, 1.0, 1.0)
+
+    def __post_init__(self) -> None:
+        if self.feedback not in ("pd", "computed-torque", "oracle"):
+            raise ValueError(f"driver.feedback = {self.feedback!r}: must be 'pd', 'computed-torque' or 'oracle'")
+        for name in ("ct_wn", "ct_zeta"):
+            g = getattr(self, name)
+            if len(g) != 3 or any(not (x > 0.0 and math.isfinite(x)) for x in g):
+                raise ValueError(f"driver.{name} = {list(g)}: give 3 finite values > 0 (hip, knee, ankle)")
+        if self.action not in ("offset", "torque", "offset+torque"):
+            raise ValueError(f"driver.action = {self.action!r}: must be 'offset', 'torque' or 'offset+torque'")
+        if self.damping not in ("implicit", "explicit"):
+            raise ValueError(f"driver.damping = {self.damping!r}: must be 'implicit' or 'explicit'")
+        if not 0.0 < self.offset_range_deg <= 45.0:
+            raise ValueError(f"driver.offset_range_deg = {self.offset_range_deg}: must lie in (0, 45]")
+        if not (0.0 < self.torque_range and math.isfinite(self.torque_range)):
+            raise ValueError(f"driver.torque_range = {self.torque_range}: must be a positive number of N m")
+        for name in ("kp", "kd"):
+            g = getattr(self, name)
+            if len(g) != 3 or any(not (x >= 0.0 and math.isfinite(x)) for x in g):
+                raise ValueError(f"driver.{name} = {list(g)}: give 3 finite gains >= 0 (hip, knee, ankle)")
+
+    @property
+    def actions_per_joint(self) -> int:
+        """1 (offset or torque) or 2 (offset and torque)."""
+        return 2 if self.action == "offset+torque" else 1
+
+
 @dataclasses.dataclass(frozen=True)
 class EnvConfig:
     """Everything that defines an exoskeleton gait training distribution."""
@@ -181,6 +247,10 @@ class EnvConfig:
     # 1 rad error on every tracked joint for each remaining step, so ending early never pays.
     failure_error_rad: float = 1.0
     contact_threshold: float = 20.0  # N of vertical force that counts as foot contact
+    # What the policy commands: "torque" = exo joint torques held for a control step (the
+    # paper's); "impedance" = setpoint offsets / feedforward torques of the physics-rate driver.
+    drive: Literal["torque", "impedance"] = "torque"
+    driver: DriverConfig = DriverConfig()
     obs: ObsConfig = ObsConfig()
     augment: AugmentConfig = AugmentConfig()
     residual: ResidualConfig = ResidualConfig()
@@ -204,7 +274,28 @@ class EnvConfig:
             raise ValueError(f"env.extra_desired_probability = {self.extra_desired_probability}: must lie in [0, 1]")
         if any(w < 0 for w in self.joint_weights):
             raise ValueError(f"env.joint_weights = {self.joint_weights}: must be >= 0")
+        if self.drive not in ("torque", "impedance"):
+            raise ValueError(f"env.drive = {self.drive!r}: must be 'torque' or 'impedance'")
+        if self.drive == "impedance" and self.residual.enabled:
+            raise ValueError("env.residual.enabled = true needs env.drive = 'torque' (the impedance driver "
+                             "already is the PD prior)")
+        checks = (("env.user.update_dt", self.user.update_dt, "env.model.physics_dt", self.model.physics_dt),
+                  ("env.model.control_dt", self.model.control_dt, "env.user.update_dt", self.user.update_dt))
+        for name, value, base_name, base in checks:
+            ratio = value / base
+            if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
+                raise ValueError(f"{name} = {value} must be a whole multiple of {base_name} = {base} "
+                                 "(the user's torque is held for whole physics steps within a control step)")
 
+    @property
+    def user_substeps(self) -> int:
+        """Physics steps per update of the user's torque."""
+        return int(round(self.user.update_dt / self.model.physics_dt))
+
+    @property
+    def actions_per_joint(self) -> int:
+        """Actions per actuated joint: 1 (torque drive) or the driver's 1 or 2."""
+        return self.driver.actions_per_joint if self.drive == "impedance" else 1
     @property
     def other_side(self) -> Side:
         """The healthy side."""

@@ -1,8 +1,8 @@
 """The exo gait env in native MuJoCo + numpy: the sim-to-sim twin of `exojax.sim.env`.
 
-Same model (`ExoModel.mj_model`, the very MjModel MJX runs), same control step (exo torque
-held for `n_substeps` physics steps, the user's PD toward their targets recomputed every
-substep), same observation layout, reward, metrics and episode specs; float64 throughout
+Same model (the very MjModel MJX runs, `driver.driven_model`), same control step (exo torque
+held for `n_substeps` physics steps, or the impedance driver's law at every physics step; the
+user's PD toward their targets recomputed every `user.update_dt`), same observation layout, reward, metrics and episode specs; float64 throughout
 (MJX runs float32). It lets an exported numpy policy (`exojax.policy.load`) drive the
 plain MuJoCo that users take away, and checks that what was learnt in MJX holds there.
 
@@ -24,6 +24,7 @@ import numpy as np
 
 from exojax import gait
 from exojax.gait.table import N_SEGMENTS, spline_coefficients
+from exojax.sim import driver
 from exojax.sim.env_config import EnvConfig
 from exojax.sim.model import ExoModel, build_model, foot_vertical_force_native
 from exojax.sim.observation import JOINTS, observation_layout
@@ -92,18 +93,24 @@ class NativeExoGaitEnv:
         self.baseline_set = baseline if baseline is not None else gait.load_set(config.baseline_set)
         self.desired = _Table(self.desired_set)
         self.baseline = _Table(self.baseline_set)
-        self.mj_model = self.model.mj_model
+        m = self.model
+        self._exo_act = np.concatenate([m.exo_actuator[s] for s in config.actuated_sides])
+        self.mj_model = driver.driven_model(m.mj_model, self._exo_act, config)  # as the MJX env steps
         self.data = mujoco.MjData(self.mj_model)
         self.control_dt = float(self.model.cfg.control_dt)
+        self.physics_dt = float(self.model.cfg.physics_dt)
         self.n_substeps = int(self.model.n_substeps)
+        self._user_every = config.user_substeps
+        self._drv_kp, self._drv_kd = driver.joint_gains(config)
+        if config.drive == "impedance" and config.driver.feedback != "pd":
+            raise ValueError(f"env.driver.feedback = {config.driver.feedback!r}: the native twin runs the "
+                             "driver's PD law only (computed torque at physics rate is MJX-only)")
         self.episode_lengths = np.rint(self.desired.stride_time / self.control_dt).astype(np.int32)
-        m = self.model
         aff, oth = config.affected_side, config.other_side
         self._sides = config.actuated_sides
         self._q_aff, self._v_aff = m.qpos_joint[aff], m.qvel_joint[aff]
         self._q_oth, self._v_oth = m.qpos_joint[oth], m.qvel_joint[oth]
         self._user_aff, self._user_oth = m.user_actuator[aff], m.user_actuator[oth]
-        self._exo_act = np.concatenate([m.exo_actuator[s] for s in self._sides])
         self._layout = observation_layout(config)
         self._foot_aff = 0 if aff == "r" else 1
         self._harness = config.model.pelvis == "harness"
@@ -123,8 +130,8 @@ class NativeExoGaitEnv:
 
     @property
     def action_size(self) -> int:
-        """3 or 6 exo torques in [-1, 1]."""
-        return 3 * len(self._sides)
+        """Per actuated joint: an exo torque, or the driver's offset and / or torque, in [-1, 1]."""
+        return 3 * len(self._sides) * self.config.actions_per_joint
 
     @property
     def observation_layout(self) -> list[dict[str, str]]:
@@ -165,7 +172,7 @@ class NativeExoGaitEnv:
         mujoco.mj_forward(self.mj_model, d)  # actuator_force etc. of the initial state
         d.actuator_force[:] = 0.0  # MJX's fresh data carries zero actuator force at reset
         self.step_count = 0
-        self._qacc = np.zeros(self.action_size)
+        self._qacc = np.zeros(3 * len(self._sides))
         self._pert_torque, self._pert_left = np.zeros(3), np.zeros(3, np.int64)
         self.failed = False
         return self._observe(0.0)
@@ -178,22 +185,30 @@ class NativeExoGaitEnv:
         phase_now = k * self.control_dt / stride
         tgt_b, tgt_h, vtgt_b, vtgt_h = self._user_targets(phase_now)
         self._perturbation()
-        exo = np.clip(np.asarray(action, np.float64), -1.0, 1.0) * (c.torque_limit / c.model.exo_gear)
         qpos0, qvel0, act0 = d.qpos.copy(), d.qvel.copy(), d.act.copy()
         force0 = d.actuator_force.copy()
         v_before = self._tracked(d.qvel, velocity=True)
         d.ctrl[:] = 0.0
-        d.ctrl[self._exo_act] = exo
+        if c.drive == "torque":
+            d.ctrl[self._exo_act] = np.clip(np.asarray(action, np.float64), -1.0, 1.0) * (c.torque_limit / c.model.exo_gear)
+        else:
+            offset, tau_ff = driver.split_action(np.asarray(action, np.float64), c, np)
         lim = s["user_torque_limit"]
         with np.errstate(all="ignore"):
-            for _ in range(self.n_substeps):
-                q_a, v_a = d.qpos[self._q_aff], d.qvel[self._v_aff]
-                q_o, v_o = d.qpos[self._q_oth], d.qvel[self._v_oth]
-                u_a = np.clip(s["kp"] * (tgt_b - q_a) + s["kd"] * (vtgt_b - v_a), -lim, lim)
-                u_a = u_a + self._pert_torque + self._spasticity(v_a)
-                u_o = np.clip(s["kp"] * (tgt_h - q_o) + s["kd"] * (vtgt_h - v_o), -lim, lim)
+            for i in range(self.n_substeps):
+                if i % self._user_every == 0:  # the user's torque, held for update_dt
+                    q_a, v_a = d.qpos[self._q_aff], d.qvel[self._v_aff]
+                    q_o, v_o = d.qpos[self._q_oth], d.qvel[self._v_oth]
+                    u_a = np.clip(s["kp"] * (tgt_b - q_a) + s["kd"] * (vtgt_b - v_a), -lim, lim)
+                    u_a = u_a + self._pert_torque + self._spasticity(v_a)
+                    u_o = np.clip(s["kp"] * (tgt_h - q_o) + s["kd"] * (vtgt_h - v_o), -lim, lim)
                 d.ctrl[self._user_aff] = u_a
                 d.ctrl[self._user_oth] = u_o
+                if c.drive == "impedance":
+                    q_goal, v_goal = self._tracked_goal((k * self.n_substeps + i + 1) * self.physics_dt / stride)
+                    q, v = self._tracked(d.qpos, velocity=False), self._tracked(d.qvel, velocity=True)
+                    tau = driver.command(q, v, q_goal + offset, v_goal, 0.0, tau_ff, self._drv_kp, self._drv_kd, c, np)
+                    d.ctrl[self._exo_act] = tau / c.model.exo_gear
                 mujoco.mj_step(m, d)
         finite = bool(np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel)))
         k1 = k + 1
@@ -205,7 +220,7 @@ class NativeExoGaitEnv:
         else:  # keep the last good state, as the MJX env does
             d.qpos[:], d.qvel[:], d.act[:] = qpos0, qvel0, act0
             d.actuator_force[:] = force0
-            self._qacc = np.zeros(self.action_size)
+            self._qacc = np.zeros(3 * len(self._sides))
             self.failed = True
         q = self._tracked(d.qpos, velocity=False)
         goal = self._tracked_goal(phase)[0]
