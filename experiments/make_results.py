@@ -151,6 +151,53 @@ def seed_table(base: str = "default", sweeps: tuple[str, ...] = ("default_seeds"
     return lines
 
 
+# The drive comparison: (drive, controller, folder or seed folders). Seed entries are the seed-0
+# run plus sweep members, shown as mean ± SD over seeds of the per-seed mean MAE.
+DRIVE_ROWS = (
+    ("-", "zero (the user alone)", ("baselines/zero",)),
+    ("torque", "PD, 100 Hz held torque", ("baselines/pd",)),
+    ("torque", "computed torque, 100 Hz held torque", ("baselines/computed-torque",)),
+    ("torque", "DDPG `default.toml` before the driver, seeds 0-2", ("default", "default_seeds/members/*")),
+    ("impedance", "PD driver, zero action (`pd`)", ("driver/pd",)),
+    ("impedance", "computed torque at physics rate", ("driver/computed-torque",)),
+    ("impedance", "oracle: computed torque that knows the user's torque", ("driver/oracle",)),
+    ("impedance", "DDPG on the driver, seeds 0-2", ("driver/ddpg_seeds/members/*",)),
+)
+
+
+def _seed_folders(patterns: tuple[str, ...]) -> list[Path]:
+    out = []
+    for p in patterns:
+        out += sorted(RESULTS.glob(p)) if "*" in p else [RESULTS / p]
+    return [f for f in out if (f / "stage1_overall.csv").is_file()]
+
+
+def drive_table() -> list[str]:
+    """Stage 1 and Stage 2 mean MAE per joint of every controller on both drives (seeds: mean ± SD)."""
+    import statistics
+
+    lines = ["| drive | controller | seeds | Stage 1 hip / knee / ankle | Stage 2 hip / knee / ankle |",
+             "|---|---|---|---|---|"]
+    for drive, label, patterns in DRIVE_ROWS:
+        folders = _seed_folders(patterns)
+        if not folders:
+            continue
+        cells = []
+        for stage in (1, 2):
+            vals = [{r["joint"]: float(r["mae_deg_mean"]) for r in _read(f / f"stage{stage}_overall.csv")}
+                    for f in folders if (f / f"stage{stage}_overall.csv").is_file()]
+            if len(vals) != len(folders):
+                cells.append("n/a")
+            elif len(vals) == 1:
+                cells.append(" / ".join(f"{vals[0][j]:.2f}" for j in JOINTS))
+            else:
+                cells.append(" / ".join(f"{statistics.mean(v[j] for v in vals):.2f} ± "
+                                        f"{statistics.stdev(v[j] for v in vals):.2f}" for j in JOINTS))
+        n = str(len(folders)) if len(folders) > 1 else "-"
+        lines.append(f"| {drive} | {label} | {n} | {cells[0]} | {cells[1]} |")
+    return lines if len(lines) > 2 else []
+
+
 def speed_table(sub: str, stage: int) -> list[str]:
     """Per speed class MAE (mean ± sd) of one entry."""
     path = RESULTS / sub / f"stage{stage}_by_speed.csv"
@@ -184,6 +231,11 @@ def build() -> str:
            "deterministic controllers, the Stage 1 / Stage 2 protocol of the paper on our "
            "simulator. Made by `python experiments/make_results.py --readme` from "
            "`docs/results/*/stage*_overall.csv`.", ""]
+    drives = drive_table()
+    if drives:
+        out += ["The exo's drive (`env.drive`; `docs/results/driver/`): the policy commanding torques held for "
+                "10 ms, or setpoint offsets of a PD driver that runs every 1 ms physics step. Mean MAE, deg; "
+                "DDPG as mean ± SD over seeds:", ""] + drives + [""]
     for stage in (1, 2):
         out += stage_table(stage) + [""]
     speed = speed_table("default", 1)

@@ -154,7 +154,8 @@ def test_baselines_on_the_impedance_drive():
 
 @pytest.fixture(scope="module")
 def protocol_setup():
-    cfg = _cfg(action="offset+torque")
+    """A few Stage 1 episodes on the driver at its tuned gains and 1 ms physics steps."""
+    cfg = EnvConfig(drive="impedance", driver=DriverConfig(action="offset+torque"), model=ModelConfig(physics_dt=0.001))
     model = build_model(cfg.model)
     desired, baseline = gait.load_set("desired"), gait.load_set("baseline")
     pats = P.stage_patterns(1, desired)
@@ -189,7 +190,7 @@ def test_oracle_is_the_floor_of_the_physics_rate_baselines(protocol_setup):
     _, model, pats, baseline, prot = protocol_setup
     maes = {}
     for name in ("pd", "computed-torque", "oracle"):
-        cfg = C.env_config_for(name, _cfg())
+        cfg = C.env_config_for(name, protocol_setup[0])
         env = ExoGaitEnv(cfg, model=model, desired=pats, baseline=baseline)
         res = run_specs(env, C.make(name, env), specs_of(prot), seed=2)
         assert res.metrics["failure"].sum() == 0

@@ -1,0 +1,73 @@
+"""The user and the driver at each physics step: Stage 1 MAE of `zero` and `pd` per physics_dt.
+
+The user's torque is recomputed every `env.user.update_dt` and held, so the user alone (`zero`)
+should track the same at every physics_dt; the driver's PD gains (tuned at 1 ms) show what a
+coarser physics step costs. Stage 1 protocol with 2 repetitions (80 episodes), eval seed 0.
+
+    python experiments/physics_dt.py [--out docs/results/driver/physics_dt.csv]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import time
+from pathlib import Path
+
+from exojax.devices import configure_host_devices
+
+# (physics_dt s, user update_dt s, driver damping): 2 ms needs a user update that is a multiple of
+# it; the last row is the explicit law at the gains the implicit driver was tuned to.
+SETTINGS = ((0.005, 0.005, "implicit"), (0.001, 0.005, "implicit"), (0.005, 0.01, "implicit"),
+            (0.002, 0.01, "implicit"), (0.001, 0.01, "implicit"), (0.001, 0.005, "explicit"))
+CONTROLLERS = ("zero", "pd")
+
+
+def main() -> None:
+    """Evaluate every setting x controller and write one CSV row each."""
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--config", type=Path, default=Path(__file__).parent / "default.toml")
+    p.add_argument("--out", type=Path, default=Path("docs/results/driver/physics_dt.csv"))
+    p.add_argument("--repetitions", type=int, default=2)
+    a = p.parse_args()
+    configure_host_devices()
+
+    from exojax import gait
+    from exojax.eval import controllers as C
+    from exojax.eval.protocol import SCALES, build_protocol, stage_patterns
+    from exojax.eval.rollout import run_protocol
+    from exojax.eval.tables import write_csv
+    from exojax.experiment import load_experiment
+    from exojax.sim.env import ExoGaitEnv
+
+    base = load_experiment(a.config, ["env.drive=impedance"]).env
+    pats = stage_patterns(1, gait.load_set(base.desired_set))
+    baseline = gait.load_set(base.baseline_set)
+    u = base.user
+    prot = build_protocol(1, pats, baseline, seed=0, kp_range=u.kp_range, kd_range=u.kd_range,
+                          torque_limit_range=u.torque_limit_range, scales=SCALES, repetitions=a.repetitions)
+    rows = []
+    for dt, upd, damping in SETTINGS:
+        cfg = dataclasses.replace(base, model=dataclasses.replace(base.model, physics_dt=dt),
+                                  user=dataclasses.replace(base.user, update_dt=upd),
+                                  driver=dataclasses.replace(base.driver, damping=damping))
+        for name in CONTROLLERS if damping == "implicit" else ("pd",):
+            env_cfg = C.env_config_for(name, cfg)
+            env = ExoGaitEnv(env_cfg, desired=pats, baseline=baseline)
+            t0 = time.perf_counter()
+            res = run_protocol(env, prot, C.make(name, env), seed=0)
+            row = {"controller": name, "drive": env_cfg.drive, "damping": damping if name == "pd" else "",
+                   "physics_dt_ms": dt * 1e3, "user_update_dt_ms": upd * 1e3}
+            for j in ("hip", "knee", "ankle"):
+                row[f"mae_{j}_deg"] = float(res.metrics[f"mae_{j}_deg"].mean())
+            row["failures"] = int(res.metrics["failure"].sum())
+            row["episodes"] = len(prot)
+            row["wall_s_incl_compile"] = time.perf_counter() - t0
+            print(row, flush=True)
+            rows.append(row)
+    write_csv(a.out, rows)
+    print(f"wrote {a.out}")
+
+
+if __name__ == "__main__":
+    main()
