@@ -108,6 +108,19 @@ def test_broken_pattern_file(folder: Path, edit, message: str) -> None:
     assert message in str(err.value)
 
 
+def test_pattern_in_radians_is_refused(folder: Path) -> None:
+    # Radians fit inside every plausible-angle range, so only the range of motion catches them.
+    def to_radians(rows: list[list[str]]) -> None:
+        for row in rows[1:]:
+            row[1:] = [f"{np.deg2rad(float(v)):.4f}" for v in row[1:]]
+
+    path = _break_pattern(folder, to_radians)
+    with pytest.raises(PatternError) as err:
+        load_set(folder)
+    assert str(path) in str(err.value)
+    assert "values look like radians; the format is degrees" in str(err.value)
+
+
 def _break_index(folder: Path, edit) -> None:
     rows = _rows(folder / "index.csv")
     edit(rows)

@@ -45,6 +45,9 @@ STRIDE_TIME_RANGE_S = (0.4, 5.0)
 # Sample 100 is heel strike again; it may differ from sample 0 (stride-to-stride drift of an
 # averaged cycle) but not by more than this, or the curve is not one full cycle.
 MAX_SEAM_GAP_DEG = 10.0
+# Every walking pattern moves at least one joint by tens of degrees; a file whose joints all
+# move less than this is almost surely in radians (walking ROM in radians is ~0.3-1.2).
+MIN_ROM_DEG = 3.0
 
 _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+-]*$")
 _CLASS_RE = re.compile(r"^[a-z][a-z0-9_]*$")
@@ -235,6 +238,7 @@ def read_pattern_csv(path: Path) -> np.ndarray:
                 f"{path}, line {k + 2}: percent is {arr[k, 0]:g}, expected {k} (percent must run 0..100 in steps of 1)"
             )
     _check_angles(arr[:, 1:], str(path), row_offset=2)
+    _check_rom(arr[:, 1:], str(path))
     return arr[:, 1:]
 
 
@@ -336,3 +340,14 @@ def _check_angles(a: np.ndarray, where: str, row_offset: int | None) -> None:
                 f"{where}: {joint}_deg differs by {gap:.1f} deg between 0 % and 100 % (both heel strike; "
                 f"more than {MAX_SEAM_GAP_DEG:g} deg means the curve is not one gait cycle)"
             )
+
+
+def _check_rom(a: np.ndarray, where: str) -> None:
+    """Refuse a (101, 3) pattern whose every joint moves less than MIN_ROM_DEG (radians)."""
+    rom = a.max(axis=0) - a.min(axis=0)
+    if np.all(rom < MIN_ROM_DEG):
+        shown = ", ".join(f"{j} {r:.2f}" for j, r in zip(JOINTS, rom))
+        raise PatternError(
+            f"{where}: range of motion below {MIN_ROM_DEG:g} deg on every joint ({shown}); "
+            "values look like radians; the format is degrees"
+        )
