@@ -9,6 +9,7 @@ ValueError); this module handles structure and types.
 from __future__ import annotations
 
 import dataclasses
+import re
 import tomllib
 import types
 import typing
@@ -44,7 +45,27 @@ def from_dict(cls: type[T], data: dict[str, Any], *, source: str = "config", pre
     except ConfigError:
         raise
     except (ValueError, TypeError) as err:
-        raise ConfigError(f"{source}: [{prefix or cls.__name__}] {err}") from None
+        if not prefix:
+            raise ConfigError(f"{source}: [{cls.__name__}] {err}") from None
+        raise ConfigError(f"{source}: {_qualify(str(err), prefix, set(fields))}") from None
+
+
+def _qualify(message: str, prefix: str, fields: set[str]) -> str:
+    """A validation message of table `prefix` with its key written in full, once.
+
+    `__post_init__` messages name the key as `train.num_env_steps`, `augment.probability`
+    (relative to the parent) or a bare `gamma`; all become the full dotted key, so the
+    table is not repeated as `[train] train.num_env_steps`.
+    """
+    last = prefix.rsplit(".", 1)[-1]
+    if message.startswith(prefix + "."):
+        return message
+    if prefix != last and message.startswith(last + "."):
+        return prefix + message[len(last):]
+    head = re.match(r"\w+", message)
+    if head and head.group() in fields:
+        return f"{prefix}.{message}"
+    return f"[{prefix}] {message}"
 
 
 def _coerce(tp: Any, value: Any, *, key: str, source: str) -> Any:
@@ -114,6 +135,10 @@ def load_toml(path: str | Path) -> dict[str, Any]:
             return tomllib.load(fh)
     except FileNotFoundError:
         raise ConfigError(f"config file {path} does not exist") from None
+    except IsADirectoryError:
+        raise ConfigError(f"config file {path} is a directory; give a TOML file") from None
+    except UnicodeDecodeError as err:
+        raise ConfigError(f"{path}: not valid UTF-8 text (byte {err.start}); TOML files must be UTF-8") from None
     except tomllib.TOMLDecodeError as err:
         raise ConfigError(f"{path}: not valid TOML: {err}") from None
 

@@ -83,6 +83,32 @@ def test_config_errors_name_key_and_file(tmp_path: Path, body: str, needles: lis
         assert n in msg, msg
 
 
+@pytest.mark.parametrize("body, key", [
+    ("[train]\nnum_env_steps = 0\n", "train.num_env_steps"),
+    ("[agent]\ngamma = 1.5\n", "agent.gamma"),
+    ("[env.augment]\nprobability = 2.0\n", "env.augment.probability"),
+    ("[env.obs]\nphase_noise = 2.0\n", "env.obs.phase_noise"),
+])
+def test_config_error_names_the_full_key_once(tmp_path: Path, body: str, key: str):
+    path = _write(tmp_path, f"config_version = 1\n{body}")
+    with pytest.raises(ConfigError) as err:
+        load_experiment(path)
+    msg = str(err.value)
+    assert msg.startswith(f"{path}: {key} "), msg
+    assert "[" + key.rsplit(".", 1)[0] + "]" not in msg, msg
+
+
+def test_config_path_not_a_utf8_file(tmp_path: Path):
+    with pytest.raises(ConfigError, match="is a directory") as err:
+        load_experiment(tmp_path)
+    assert str(tmp_path) in str(err.value)
+    latin1 = tmp_path / "latin1.toml"
+    latin1.write_bytes("config_version = 1\nname = 'd\u00e9j\u00e0'\n".encode("latin-1"))
+    with pytest.raises(ConfigError, match="not valid UTF-8") as err:
+        load_experiment(latin1)
+    assert str(latin1) in str(err.value)
+
+
 def test_config_version_missing_or_other(tmp_path: Path):
     with pytest.raises(ConfigError, match=r"config_version is missing"):
         load_experiment(_write(tmp_path, "name = 'x'\n", "a.toml"))
