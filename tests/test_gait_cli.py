@@ -38,3 +38,11 @@ def test_broken_folder_is_a_clear_error(tmp_path: Path, capsys) -> None:
     assert main(["data", "--folder", str(mine)]) == 2
     err = capsys.readouterr().err
     assert "AB06_v110.csv does not exist" in err and "index.csv, line 2" in err
+
+
+def test_unknown_set_lists_the_valid_names(capsys) -> None:
+    assert main(["data", "--set", "foo"]) == 2
+    err = capsys.readouterr().err
+    assert "--set 'foo'" in err
+    for name in ("desired", "desired_trials", "baseline", "unseen"):
+        assert name in err

@@ -20,7 +20,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--set",
         dest="set_name",
         default=None,
-        help="only this shipped set (desired | baseline | unseen); with --plot default desired",
+        help="only this shipped set (desired | desired_trials | baseline | unseen); with --plot default desired",
     )
     parser.add_argument("--plot", type=Path, metavar="OUT.png", help="write a figure of one set to OUT.png")
 
@@ -92,6 +92,10 @@ def run(args: argparse.Namespace) -> int:
     """Print the pattern table; with --plot, write the figure of one set."""
     from exojax.gait.pattern import SET_NAMES, load_set
 
+    if args.set_name is not None and args.set_name not in SET_NAMES:
+        # load_set would read an unknown name as a folder path and only say it does not exist.
+        raise ValueError(f"--set {args.set_name!r}: no such pattern set; valid sets: {', '.join(SET_NAMES)} "
+                         "(use --folder for a folder of your own)")
     if args.folder:
         sets = [load_set(f) for f in args.folder]
     elif args.set_name:
