@@ -8,10 +8,21 @@ from __future__ import annotations
 import os
 
 _FLAG = "--xla_force_host_platform_device_count"
+# More devices than this buys little (8 envs per device at num_envs = 64) and must still divide the batch.
+MAX_DEFAULT_DEVICES = 8
+
+
+def default_device_count(cpus: int | None, cap: int = MAX_DEFAULT_DEVICES) -> int:
+    """The largest power of two <= `cpus`, at most `cap`: it divides the shipped configs' num_envs = 64.
+
+    One device per core would be 12 or 24 on common machines, which no power-of-two batch splits over.
+    """
+    n = max(1, min(cpus or 1, cap))
+    return 1 << (n.bit_length() - 1)
 
 
 def configure_host_devices(count: int | None = None) -> None:
-    """Ask XLA for `count` CPU devices (default: the number of cores, env EXOJAX_HOST_DEVICES).
+    """Ask XLA for `count` CPU devices (default: `default_device_count` of the cores, env EXOJAX_HOST_DEVICES).
 
     A flag the user already set in XLA_FLAGS wins. Has no effect once jax is initialised.
     """
@@ -19,7 +30,7 @@ def configure_host_devices(count: int | None = None) -> None:
     if _FLAG in flags:
         return
     if count is None:
-        raw = os.environ.get("EXOJAX_HOST_DEVICES", str(os.cpu_count() or 1))
+        raw = os.environ.get("EXOJAX_HOST_DEVICES", str(default_device_count(os.cpu_count())))
         try:
             count = int(raw)
         except ValueError:
