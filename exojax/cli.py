@@ -10,6 +10,7 @@ import argparse
 import importlib
 import sys
 
+from exojax import __version__
 from exojax.devices import configure_host_devices, quiet_mjx_import
 
 # name -> module implementing it.
@@ -40,6 +41,7 @@ def _available() -> dict[str, object]:
 def build_parser() -> argparse.ArgumentParser:
     """The top-level parser with every available subcommand."""
     parser = argparse.ArgumentParser(prog="exojax", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name, mod in _available().items():
         p = sub.add_parser(name, help=mod.HELP, description=mod.HELP)

@@ -3,8 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
+import signal
 import sys
+import threading
+from collections.abc import Iterator
 from pathlib import Path
+from types import FrameType
 
 HELP = "train DDPG on an experiment config into a run folder (or --resume an interrupted run)"
 
@@ -30,6 +35,29 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "e.g. to fit a batch-queue time limit")
 
 
+def _interrupt(signum: int, frame: FrameType | None) -> None:
+    """Signal handler: raise KeyboardInterrupt, as Ctrl-C does."""
+    raise KeyboardInterrupt(f"signal {signal.Signals(signum).name}")
+
+
+@contextlib.contextmanager
+def sigterm_as_interrupt() -> Iterator[None]:
+    """Within the block SIGTERM raises KeyboardInterrupt; the previous handler is restored after.
+
+    A batch scheduler stops a job with SIGTERM, whose default action ends the process at once:
+    no log line, run.json left "running". As a KeyboardInterrupt it takes the Ctrl-C path,
+    which logs where to resume and records the run as interrupted.
+    """
+    if threading.current_thread() is not threading.main_thread():  # signal handlers are main-thread only
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, _interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def run(args: argparse.Namespace) -> int:
     """Create or reopen the run folder, lock it, train."""
     from exojax import __version__
@@ -48,8 +76,13 @@ def run(args: argparse.Namespace) -> int:
         runs.check_version(cfg, run_dir / runs.CONFIG, __version__)
         resume, require = True, True
     else:
-        overrides = list(args.set) + ([f"seed={args.seed}"] if args.seed is not None else [])
-        cfg = load_experiment(args.config, overrides).replace(exojax_version=__version__)
+        cfg = load_experiment(args.config, list(args.set)).replace(exojax_version=__version__)
+        if args.seed is not None:
+            try:
+                cfg = cfg.replace(seed=args.seed)
+            except ValueError as err:
+                # Name the option the user typed (not a `seed = N` key of the file or of --set).
+                raise ValueError(str(err).replace(f"seed = {args.seed}", f"--seed {args.seed}", 1)) from None
         check_devices(cfg)
         run_dir, resume = runs.claim_run_dir(cfg, args.out)
         require = False
@@ -59,7 +92,7 @@ def run(args: argparse.Namespace) -> int:
     run_dir.mkdir(parents=True, exist_ok=True)
     enable_compile_cache()
     argv = sys.argv[1:]
-    with runs.RunLock(run_dir):
+    with runs.RunLock(run_dir), sigterm_as_interrupt():
         try:
             result = run_session(run_dir, cfg, resume=resume, require_checkpoint=require, stop_after=args.stop_after,
                                  progress=args.progress, argv=argv)

@@ -1,0 +1,77 @@
+"""`exojax` command-line handling that needs no training: --version, bad --config / --seed, SIGTERM."""
+
+from __future__ import annotations
+
+import os
+import signal
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from exojax import __version__, cli
+from exojax.pipeline import train
+
+TINY = Path(__file__).resolve().parents[1] / "experiments" / "tiny.toml"
+
+
+def test_version_prints_the_package_version(capsys):
+    with pytest.raises(SystemExit) as exit_:
+        cli.main(["--version"])
+    assert exit_.value.code == 0
+    assert capsys.readouterr().out == f"exojax {__version__}\n"
+
+
+def test_train_config_directory_is_a_clear_error(tmp_path: Path, capsys):
+    assert cli.main(["train", "--config", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "is a directory" in err and str(tmp_path) in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("seed", ["-1", str(2**32)])
+def test_train_bad_seed_is_reported_as_the_option(tmp_path: Path, capsys, seed: str):
+    out = tmp_path / "run"
+    assert cli.main(["train", "--config", str(TINY), "--seed", seed, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert f"--seed {seed}: must be in" in err and "--set" not in err, err
+    assert not out.exists()
+
+
+def _sigterm_self() -> None:
+    # Never send SIGTERM unhandled: that would end the test process itself.
+    assert signal.getsignal(signal.SIGTERM) is train._interrupt
+    os.kill(os.getpid(), signal.SIGTERM)
+    time.sleep(5)  # the handler raises as soon as the signal arrives
+    raise AssertionError("SIGTERM did not interrupt")
+
+
+def test_sigterm_raises_keyboard_interrupt_inside_the_block_only():
+    before = signal.getsignal(signal.SIGTERM)
+    with pytest.raises(KeyboardInterrupt, match="SIGTERM"):
+        with train.sigterm_as_interrupt():
+            _sigterm_self()
+    assert signal.getsignal(signal.SIGTERM) is before
+    # off the main thread no handler can be installed; the block still runs
+    ran = []
+
+    def in_thread() -> None:
+        with train.sigterm_as_interrupt():
+            ran.append(signal.getsignal(signal.SIGTERM))
+
+    t = threading.Thread(target=in_thread)
+    t.start()
+    t.join()
+    assert ran == [before] and signal.getsignal(signal.SIGTERM) is before
+
+
+def test_train_takes_the_interrupted_path_on_sigterm(tmp_path: Path, monkeypatch, capsys):
+    from exojax.pipeline import trainer
+
+    def fake_session(*args, **kwargs):
+        _sigterm_self()
+
+    monkeypatch.setattr(trainer, "run_session", fake_session)
+    before = signal.getsignal(signal.SIGTERM)
+    assert cli.main(["train", "--config", str(TINY), "--out", str(tmp_path / "run")]) == 130
+    assert signal.getsignal(signal.SIGTERM) is before
