@@ -192,7 +192,7 @@ class DriverConfig:
     # user's torque at each physics step: the floor of a model-based controller here).
     # Computed torque: qacc_ref = qdd_goal + wn^2 (q_goal - q) + 2 zeta wn (v_goal - v).
     feedback: Literal["pd", "computed-torque", "oracle"] = "pd"
-    ct_wn: tuple[float, float, float] = (200.0, 200.0, 200.0)  # rad/s
+    ct_wn: tuple[float, float, float] = (400.0, 400.0, 400.0)  # rad/s (`exojax.eval.tune --drive impedance`)
     ct_zeta: tuple[float, float, float] = (1.0, 1.0, 1.0)
 
     def __post_init__(self) -> None:
