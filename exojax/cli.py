@@ -31,7 +31,7 @@ def _available() -> dict[str, object]:
     for name, modname in COMMANDS.items():
         try:
             mods[name] = importlib.import_module(modname)
-        except ModuleNotFoundError as err:  # a subcommand not built yet must not break the rest
+        except ModuleNotFoundError as err:  # an absent subcommand module must not break the rest
             if err.name and modname.startswith(err.name):
                 continue
             raise

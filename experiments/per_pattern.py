@@ -1,6 +1,6 @@
 """Stage MAE per pattern (and optionally per scale) of published or run evaluation folders.
 
-The README's and closing notes' per-pattern figures come from here:
+The per-pattern figures in docs/results/README.md come from here:
 
     python experiments/per_pattern.py docs/results/default docs/results/baselines/pd [--stage 2] [--by-scale]
 """

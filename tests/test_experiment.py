@@ -45,7 +45,7 @@ def test_paper_config_has_the_papers_values():
     assert a.actor_hidden == a.critic_hidden and len(a.actor_hidden) == 3
     assert (a.actor_lr, a.critic_lr, a.gamma, a.tau, a.noise_sigma) == (1e-3, 1e-3, 0.99, 0.001, 0.3)
     assert a.exploration == "gaussian" and not a.twin_critics and a.policy_delay == 1 and a.target_noise == 0
-    assert a.utd == 0.125  # 2 M env steps at UTD 1/8 so it fits a CPU session (paper.toml says why)
+    assert a.utd == 0.125  # 2 M env steps at UTD 1/8 so it fits a CPU budget (paper.toml says why)
     assert cfg.env.actuated == "affected" and cfg.env.torque_limit == 220.0
     assert (cfg.env.w_tracking, cfg.env.w_band, cfg.env.band_deg) == (5.0, 1.0, 20.0)
     assert not (cfg.env.obs.phase or cfg.env.obs.preview_steps or cfg.env.obs.other_leg)  # layout "paper"

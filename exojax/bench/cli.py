@@ -30,7 +30,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run the chosen section(s); a section whose module does not exist yet is reported and skipped."""
+    """Run the chosen section(s); a section whose module is absent is reported and skipped."""
     names = list(SECTIONS) if args.section == "all" else [args.section]
     reports, missing = [], []
     for name in names:

@@ -32,7 +32,7 @@ def parse_stages(text: str) -> tuple[int, ...]:
 
 
 def load_evaluate_run():
-    """The eval stream's `evaluate_run`, or None when that module is not there (yet)."""
+    """`exojax.eval.run.evaluate_run`, or None when that module is absent."""
     try:
         from exojax.eval.run import evaluate_run
     except ImportError as err:

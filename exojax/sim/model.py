@@ -32,7 +32,7 @@ SIDES = ("r", "l")
 JOINTS = ("hip", "knee", "ankle")
 GRAVITY = 9.81
 
-# --- Gait2392 geometry (shared/reference/model-parameters.md), MuJoCo frame ------------
+# --- Gait2392 geometry (OpenSim's Gait2392 model), MuJoCo frame -------------------------
 HIP_IN_PELVIS = (-0.0707, 0.0835, -0.0661)  # y sign: + left, - right
 FEMUR_LENGTH = 0.396
 TIBIA_LENGTH = 0.43

@@ -1,4 +1,4 @@
-"""The paper's tracking reward (Rose et al. 2021, SPEC section 1), as one pure function.
+"""The paper's tracking reward (Rose et al. 2021), as one pure function.
 
 For the tracked joints j (hip, knee, ankle of each actuated leg), with angles in radians:
 

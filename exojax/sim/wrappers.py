@@ -1,4 +1,4 @@
-"""Environment wrappers shared by every stream; `AutoResetWrapper` is the training wrapper.
+"""Environment wrappers; `AutoResetWrapper` is the training wrapper.
 
 `ResidualPDWrapper` (at the end) puts a PD prior under the agent's action (`env.residual`).
 
