@@ -23,20 +23,20 @@ JOINTS = ("hip", "knee", "ankle")
 
 # (label, folder under docs/results) in table order
 ENTRIES = (
-    ("DDPG, `default.toml` (ours, seed 0)", "default"),
-    ("DDPG, `default.toml` x 3 seeds as one ensemble (`exojax ensemble`, mean action)", "default_ensemble3"),
-    ("DDPG, `default.toml` seeds 3-5 as one ensemble (replicate: `exojax sweep --seeds 3-5 --ensemble`)",
+    ("DDPG, torque drive (`default.toml` with `env.drive = \"torque\"`), seed 0", "default"),
+    ("DDPG, torque drive, seeds 0-2 as one ensemble (`exojax ensemble`, mean action)", "default_ensemble3"),
+    ("DDPG, torque drive, seeds 3-5 as one ensemble (replicate: `exojax sweep --seeds 3-5 --ensemble`)",
      "default_seeds345_ensemble"),
-    ("DDPG, 3 `default` + 3 with-phase seeds as one ensemble", "mixed_ensemble6"),
-    ("DDPG, `default.toml` with the gait phase (`env.obs.phase = true`, the default until session 6), seed 0",
+    ("DDPG, torque drive, 3 + 3 with-phase seeds as one ensemble", "mixed_ensemble6"),
+    ("DDPG, torque drive with the gait phase (`env.obs.phase = true`), seed 0",
      "with_phase"),
-    ("DDPG, with the gait phase x 3 seeds as one ensemble", "with_phase_ensemble3"),
+    ("DDPG, torque drive with the gait phase, 3 seeds as one ensemble", "with_phase_ensemble3"),
     ("DDPG, `paper.toml`", "paper"),
-    ("computed torque (perfect model + PD)", "baselines/computed-torque"),
-    ("PD (gains searched on training patterns)", "baselines/pd"),
+    ("computed torque (perfect model + PD), torque drive", "baselines/computed-torque"),
+    ("PD (gains searched on training patterns), torque drive", "baselines/pd"),
     ("zero (the user alone)", "baselines/zero"),
 )
-# Single changes to the with-phase default (`default.toml` until session 6), one seed each.
+# Single changes to the torque-drive default with the gait phase, one seed each.
 ABLATIONS = (
     ("with-phase default, online actor exported (the run before `export_actor`)", "ablations/online_actor"),
     ("+ augment: blend, p 0.5 (online actor)", "ablations/augment_blend"),
@@ -54,7 +54,7 @@ ABLATIONS = (
      "ablations/foot_force"),
     ("+ per-episode error of the observed phase, uniform +-0.08 cycles (`env.obs.phase_noise`)",
      "ablations/phase_noise08"),
-    ("no gait phase in the observation (`env.obs.phase = false`; the goal preview stays): `default.toml` now",
+    ("no gait phase in the observation (`env.obs.phase = false`; the goal preview stays): the torque-drive default",
      "default"),
 )
 # The paper's numbers (its text; the tables did not survive): Stage 1 / Stage 2 overall.
@@ -111,10 +111,10 @@ def ablation_table() -> list[str]:
 
 # Seed tables: (intro, seed-0 run, sweep of the other seeds), folders under docs/results.
 SEED_TABLES = (
-    ("`default.toml` over seeds (mean MAE per seed, deg; seeds 1-2 and 3-5 each trained as one vmapped "
+    ("The torque-drive default over seeds (mean MAE per seed, deg; seeds 1-2 and 3-5 each trained as one vmapped "
      "`exojax sweep`, `docs/results/default_seeds/`, `docs/results/default_seeds345/`):", "default",
      ("default_seeds", "default_seeds345")),
-    ("With the gait phase (`env.obs.phase = true`, the default until session 6) over seeds "
+    ("With the gait phase (`env.obs.phase = true`) over seeds "
      "(`docs/results/with_phase_seeds/`):", "with_phase", ("with_phase_seeds",)),
 )
 
@@ -157,11 +157,13 @@ DRIVE_ROWS = (
     ("-", "zero (the user alone)", ("baselines/zero",)),
     ("torque", "PD, 100 Hz held torque", ("baselines/pd",)),
     ("torque", "computed torque, 100 Hz held torque", ("baselines/computed-torque",)),
-    ("torque", "DDPG `default.toml` before the driver, seeds 0-2", ("default", "default_seeds/members/*")),
+    ("torque", "DDPG (`default.toml` with `env.drive = \"torque\"`, 1 M env steps), seeds 0-2",
+     ("default", "default_seeds/members/*")),
     ("impedance", "PD driver, zero action (`pd`)", ("driver/pd",)),
     ("impedance", "computed torque at physics rate", ("driver/computed-torque",)),
     ("impedance", "oracle: computed torque that knows the user's torque", ("driver/oracle",)),
-    ("impedance", "DDPG on the driver, seeds 0-2", ("driver/ddpg_seeds/members/*",)),
+    ("impedance", "DDPG, setpoint offsets +-2 deg (300 k env steps), seeds 0-2", ("driver/ddpg_offset2/members/*",)),
+    ("impedance", "DDPG, setpoint offsets +-0.5 deg (300 k env steps), seeds 0-2", ("driver/ddpg_offset05/members/*",)),
 )
 
 
@@ -195,7 +197,21 @@ def drive_table() -> list[str]:
                                         f"{statistics.stdev(v[j] for v in vals):.2f}" for j in JOINTS))
         n = str(len(folders)) if len(folders) > 1 else "-"
         lines.append(f"| {drive} | {label} | {n} | {cells[0]} | {cells[1]} |")
-    return lines if len(lines) > 2 else []
+    if len(lines) == 2:
+        return []
+    p1, p2 = (" / ".join("n/a" if PAPER[s][j] is None else f"{PAPER[s][j]:.2f}" for j in JOINTS) for s in (1, 2))
+    lines.append(f"| torque | Rose et al. 2021, their OpenSim simulator (text) | - | {p1} | {p2} |")
+    return lines
+
+
+def readme_block() -> str:
+    """The README's results: the drive table alone, with a pointer to the full summary."""
+    intro = ("Mean absolute tracking error of the affected leg (degrees; mean over episodes, for DDPG mean ± SD "
+             "over seeds of each seed's mean), deterministic controllers, the paper's Stage 1 / Stage 2 protocol on "
+             "our simulator. Made by `python experiments/make_results.py --readme` from `docs/results/`; every "
+             "table (ensembles, seeds, ablations, per speed class, training cost) is in "
+             "[docs/results/summary.md](docs/results/summary.md).")
+    return "\n".join([intro, ""] + drive_table()) + "\n"
 
 
 def speed_table(sub: str, stage: int) -> list[str]:
@@ -262,6 +278,7 @@ def main() -> None:
     text = build()
     (RESULTS / "summary.md").write_text(text)
     print(text)
+    text = readme_block()
     if a.readme:
         readme = ROOT / "README.md"
         s = readme.read_text()
