@@ -163,7 +163,13 @@ DRIVE_ROWS = (
     ("impedance", "computed torque at physics rate", ("driver/computed-torque",)),
     ("impedance", "oracle: computed torque that knows the user's torque", ("driver/oracle",)),
     ("impedance", "DDPG, setpoint offsets +-2 deg (300 k env steps), seeds 0-2", ("driver/ddpg_offset2/members/*",)),
-    ("impedance", "DDPG, setpoint offsets +-0.5 deg (300 k env steps), seeds 0-2", ("driver/ddpg_offset05/members/*",)),
+)
+# The driver with its damping in the actuator (`env.driver.damping = "implicit"`): MJX keeps that
+# damping implicit even while the motor saturates, native MuJoCo does not (summary only).
+IMPLICIT_ROWS = (
+    ("impedance, implicit damping", "PD driver, zero action (`pd`)", ("driver/implicit/pd",)),
+    ("impedance, implicit damping", "DDPG, setpoint offsets +-2 deg (300 k env steps), seeds 0-2",
+     ("driver/implicit/ddpg_offset2/members/*",)),
 )
 
 
@@ -174,13 +180,13 @@ def _seed_folders(patterns: tuple[str, ...]) -> list[Path]:
     return [f for f in out if (f / "stage1_overall.csv").is_file()]
 
 
-def drive_table() -> list[str]:
+def drive_table(rows: tuple = DRIVE_ROWS, paper: bool = True) -> list[str]:
     """Stage 1 and Stage 2 mean MAE per joint of every controller on both drives (seeds: mean ± SD)."""
     import statistics
 
     lines = ["| drive | controller | seeds | Stage 1 hip / knee / ankle | Stage 2 hip / knee / ankle |",
              "|---|---|---|---|---|"]
-    for drive, label, patterns in DRIVE_ROWS:
+    for drive, label, patterns in rows:
         folders = _seed_folders(patterns)
         if not folders:
             continue
@@ -199,6 +205,8 @@ def drive_table() -> list[str]:
         lines.append(f"| {drive} | {label} | {n} | {cells[0]} | {cells[1]} |")
     if len(lines) == 2:
         return []
+    if not paper:
+        return lines
     p1, p2 = (" / ".join("n/a" if PAPER[s][j] is None else f"{PAPER[s][j]:.2f}" for j in JOINTS) for s in (1, 2))
     lines.append(f"| torque | Rose et al. 2021, their OpenSim simulator (text) | - | {p1} | {p2} |")
     return lines
@@ -252,6 +260,12 @@ def build() -> str:
         out += ["The exo's drive (`env.drive`; `docs/results/driver/`): the policy commanding torques held for "
                 "10 ms, or setpoint offsets of a PD driver that runs every 1 ms physics step. Mean MAE, deg; "
                 "DDPG as mean ± SD over seeds:", ""] + drives + [""]
+    implicit = drive_table(IMPLICIT_ROWS, paper=False)
+    if implicit:
+        out += ["The driver with its damping inside the exo actuator (`env.driver.damping = \"implicit\"`, "
+                "kd up to 600 N m s/rad; `docs/results/driver/implicit/`). MJX keeps that damping implicit "
+                "while the motor saturates and native MuJoCo does not, so these numbers are MJX's alone:", ""]
+        out += implicit + [""]
     for stage in (1, 2):
         out += stage_table(stage) + [""]
     speed = speed_table("default", 1)

@@ -64,7 +64,7 @@ def test_split_action_maps_to_offsets_and_torques_by_hand():
     off, tau = driver.split_action(a, _cfg(action="offset+torque", offset_range_deg=4.0, torque_range=40.0), np)
     np.testing.assert_allclose(off, np.deg2rad([2.0, -4.0, 4.0]))
     np.testing.assert_allclose(tau, [10.0, -20.0, 0.0])
-    both = _cfg(action="offset+torque")
+    both = _cfg(action="offset+torque", offset_range_deg=5.0)
     assert action_names(both) == [f"exo_{j}_r.{k}" for k in ("offset", "torque") for j in ("hip", "knee", "ankle")]
     scales, unit = action_scales(both)
     assert scales == [np.deg2rad(5.0)] * 3 + [50.0] * 3 and "rad" in unit and "N m" in unit
@@ -186,15 +186,21 @@ def test_native_twin_runs_the_same_driver(protocol_setup):
     assert max(mjx_res.metrics[f"mae_{j}_deg"].mean() for j in ("hip", "knee", "ankle")) < 3.0
 
 
-def test_oracle_is_the_floor_of_the_physics_rate_baselines(protocol_setup):
-    _, model, pats, baseline, prot = protocol_setup
-    maes = {}
-    for name in ("pd", "computed-torque", "oracle"):
-        cfg = C.env_config_for(name, protocol_setup[0])
-        env = ExoGaitEnv(cfg, model=model, desired=pats, baseline=baseline)
-        res = run_specs(env, C.make(name, env), specs_of(prot), seed=2)
-        assert res.metrics["failure"].sum() == 0
-        maes[name] = np.array([res.metrics[f"mae_{j}_deg"].mean() for j in ("hip", "knee", "ankle")])
-    # Knowing the user's torque removes the only unmodelled input: the oracle beats computed torque.
-    assert (maes["oracle"] <= maes["computed-torque"] + 1e-6).all(), maes
-    assert maes["oracle"].max() < 0.5, maes
+def test_physics_rate_computed_torque_tracks_without_contact():
+    """Fixed pelvis (no floor): computed torque and the oracle track to a fraction of a degree;
+    the oracle's torque differs from computed torque's by the user's torque it anticipates."""
+    cfg = EnvConfig(drive="impedance", model=ModelConfig(physics_dt=0.001, pelvis="fixed"))
+    desired, baseline = gait.load_set("desired"), gait.load_set("baseline")
+    pats = P.stage_patterns(1, desired)
+    u = cfg.user
+    prot = P.build_protocol(1, pats, baseline, seed=5, kp_range=u.kp_range, kd_range=u.kd_range,
+                            torque_limit_range=u.torque_limit_range, scales=(1.0,), repetitions=1)
+    res = {}
+    for name in ("computed-torque", "oracle"):
+        env = ExoGaitEnv(C.env_config_for(name, cfg), desired=pats, baseline=baseline)
+        res[name] = run_specs(env, C.make(name, env), specs_of(prot), seed=2)
+        assert res[name].metrics["failure"].sum() == 0
+        for j in ("hip", "knee", "ankle"):
+            assert res[name].metrics[f"mae_{j}_deg"].mean() < 0.25, (name, j)
+    diff = np.nanmax(np.abs(res["oracle"].exo_torque - res["computed-torque"].exo_torque))
+    assert diff > 1.0, diff

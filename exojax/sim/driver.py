@@ -11,6 +11,9 @@ rate) moves its setpoint and adds a feedforward torque:
 With `damping = "implicit"` the -kd v term is not computed here but lives in the exo
 actuator's velocity bias (`driven_model`), so the implicitfast integrator treats it
 implicitly and high gains stay stable; the actuator's force range then clips the total.
+While the force is clipped, native MuJoCo leaves that actuator out of the implicit
+derivative and MJX (3.17) does not, so the engines disagree whenever the motor saturates;
+the default is the explicit law.
 Every function takes the array module `xp` (numpy for the native twin, jax.numpy for MJX),
 so both engines run one implementation.
 """

@@ -175,9 +175,12 @@ class DriverConfig:
     tau = clip(kp (q_goal(t) + offset - q) + kd (v_goal(t) - v) + tau_ff, +-torque limit), with
     q_goal, v_goal the scaled desired pattern at the end of the physics step. The action of a
     joint maps [-1, 1] to +-offset_range_deg and / or +-torque_range (`action`); with
-    "offset+torque" the action vector is all offsets, then all torques. `damping = "implicit"`
-    puts the -kd v term into the exo actuator's velocity bias, which MuJoCo's implicitfast
-    integrator treats implicitly (stable at any kd); "explicit" evaluates it with the rest.
+    "offset+torque" the action vector is all offsets, then all torques. `damping = "explicit"`
+    evaluates the whole law at the start of each physics step, so the torque limit holds
+    exactly. "implicit" moves the -kd v term into the exo actuator's velocity bias, which the
+    implicitfast integrator treats implicitly (stable at any kd), but MJX keeps that implicit
+    damping while the motor saturates, where native MuJoCo drops it: a saturated MJX joint then
+    moves as if it had kd * physics_dt of extra inertia, and the two engines part.
     """
 
     action: Literal["offset", "torque", "offset+torque"] = "offset"
@@ -185,7 +188,7 @@ class DriverConfig:
     torque_range: float = 50.0  # N m
     kp: tuple[float, float, float] = DRIVER_KP
     kd: tuple[float, float, float] = DRIVER_KD
-    damping: Literal["implicit", "explicit"] = "implicit"
+    damping: Literal["implicit", "explicit"] = "explicit"
     # The feedback law the driver runs. "pd" (above) is what a policy stands on; the
     # model-based baselines run at the same rate: "computed-torque" (the simulator's own
     # model, the user's torque unknown) and "oracle" (computed torque that also knows the
