@@ -168,13 +168,15 @@ def test_resume_refuses_missing_corrupt_and_other_version(full_run: Path, root: 
 
     bad = root / "corrupt"
     shutil.copytree(full_run, bad)
-    step_dir = bad / runs.CHECKPOINTS / "200"
-    for f in (step_dir / "state").rglob("*"):
-        if f.is_file() and f.stat().st_size > 0 and "metadata" not in f.name:
-            f.write_bytes(b"\0" * 7)
+    step_dirs = [p for p in (bad / runs.CHECKPOINTS).iterdir() if p.name.isdigit()]
+    for step_dir in step_dirs:  # a damaged newest step alone falls back to an older one
+        for f in (step_dir / "state").rglob("*"):
+            if f.is_file() and f.stat().st_size > 0 and "metadata" not in f.name:
+                f.write_bytes(b"\0" * 7)
     assert cli.main(["train", "--resume", str(bad)]) == 2
     err = capsys.readouterr().err
-    assert "corrupt" in err and str(step_dir) in err
+    assert "no intact checkpoint" in err and all(str(d) in err for d in step_dirs)
+    assert "Event loop is closed" not in err
 
 
 def test_export_numpy_policy_matches_jax(full_run: Path, root: Path, capsys):

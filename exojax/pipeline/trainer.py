@@ -147,6 +147,7 @@ def run_session(run_dir: Path, cfg: ExperimentConfig, *, resume: bool, require_c
     import numpy as np
 
     from exojax.agents import ddpg
+    from exojax.agents.ddpg.checkpoint import set_aside
 
     run_dir.mkdir(parents=True, exist_ok=True)
     ckdir = run_dir / runs.CHECKPOINTS
@@ -187,11 +188,13 @@ def run_session(run_dir: Path, cfg: ExperimentConfig, *, resume: bool, require_c
     init_s = time.perf_counter() - t0
     rows: list[dict[str, Any]] = []
     if have_ckpt:
-        step = ddpg.latest_step(ckdir)
-        state, meta = ddpg.restore(ckdir, state)
+        state, meta = ddpg.restore(ckdir, state, warn=log)
+        step = int(meta.get("step", ddpg.latest_step(ckdir)))
         if meta.get("config") is not None and meta["config"] != to_dict(cfg.agent):
             raise ValueError(f"checkpoint {ckdir / str(step)} was written with another agent config than "
                              f"{run_dir / runs.CONFIG}")
+        for moved in set_aside(ckdir, step):  # else they would count as the newest, and collide with new saves
+            log(f"moved the damaged checkpoint aside to {moved}")
         if not meta.get("has_buffer", True):
             log("note: the checkpoint has no replay buffer (train.save_buffer = false): the resumed run "
                 "refills it and will not match an uninterrupted run exactly")

@@ -4,13 +4,19 @@ normaliser, keys, counters, env state, replay buffer unless opted out) plus JSON
 Leaves are saved as host numpy arrays keyed by their flattening order and restored into a
 template state of the same structure (`init` with the same env, config and devices), so
 any pytree the env uses (MJX data, brax State) round-trips. Orbax writes to a temporary
-folder and renames it when complete (atomic); the last `keep` steps are kept. Single
+folder and renames it when complete (atomic); the last `keep` steps are kept. `restore`
+without a step takes the newest intact checkpoint (a damaged newer one, e.g. cut short by a
+crash or a full disk, is skipped with a one-line warning naming its folder). Single
 process; under jax.distributed each process writes its own `process_<i>` subfolder.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
+import logging
+import sys
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -46,7 +52,8 @@ def latest_step(directory: str | Path) -> int | None:
     d = _dir(directory)
     if not d.is_dir():
         return None
-    return _manager(d).latest_step()
+    with _quiet_orbax():
+        return _manager(d).latest_step()
 
 
 def save(directory: str | Path, state: TrainState, *, config: Any = None, metrics: list[dict[str, Any]] | None = None,
@@ -77,33 +84,135 @@ def _jsonable(v: Any) -> Any:
     return v
 
 
-def restore(directory: str | Path, template: TrainState, *, step: int | None = None) -> tuple[TrainState, dict]:
+def restore(directory: str | Path, template: TrainState, *, step: int | None = None,
+            warn: Callable[[str], None] | None = None) -> tuple[TrainState, dict]:
     """Load a checkpoint into the structure (and devices) of `template`; returns (state, meta).
 
-    Without a saved buffer, the template's buffer (normally empty) is kept.
-    Raises FileNotFoundError / ValueError naming the path when missing or unreadable.
+    Without `step`, the newest intact checkpoint: a damaged newer one is skipped with a
+    one-line warning through `warn` (default: stderr). Without a saved buffer, the
+    template's buffer (normally empty) is kept. Raises FileNotFoundError / ValueError
+    naming the path when missing or unreadable (every step folder, when none is intact).
     """
     d = _dir(directory)
     if not d.is_dir():
         raise FileNotFoundError(f"checkpoint folder {d} does not exist")
-    mgr = _manager(d)
-    step = mgr.latest_step() if step is None else step
-    if step is None or step not in mgr.all_steps():
-        raise FileNotFoundError(f"no checkpoint {'step ' + str(step) + ' ' if step is not None else ''}in {d}")
+    with _quiet_orbax():
+        steps = sorted(_manager(d).all_steps(), reverse=True)
+    if step is not None and step not in steps:
+        raise FileNotFoundError(f"no checkpoint step {step} in {d}")
+    if not steps:
+        raise FileNotFoundError(f"no checkpoint in {d}")
+    step, meta, loaded = _read_newest_intact(d, [step] if step is not None else steps, warn or _warn)
     where = d / str(step)
-    try:
-        meta = mgr.restore(step, args=ocp.args.Composite(meta=ocp.args.JsonRestore()))["meta"]
-        items = {"state": ocp.args.StandardRestore()}
-        if meta.get("has_buffer"):
-            items["buffer"] = ocp.args.StandardRestore()
-        loaded = mgr.restore(step, args=ocp.args.Composite(**items))
-    except Exception as err:  # orbax raises many types for damaged files
-        raise ValueError(f"checkpoint {where} is unreadable or corrupt: {type(err).__name__}: {err}") from None
-    finally:
-        mgr.close()
     state = _fill(template.replace(buffer=None), loaded["state"], where, "state")
     buf = _fill(template.buffer, loaded["buffer"], where, "buffer") if meta.get("has_buffer") else template.buffer
     return state.replace(buffer=buf), meta
+
+
+def _read_newest_intact(d: Path, steps: list[int], warn: Callable[[str], None]) -> tuple[int, dict, dict]:
+    """(step, meta, arrays) of the first readable step of `steps`; warns about the damaged ones before it."""
+    bad: list[str] = []
+    for step in steps:
+        try:
+            meta, loaded = _read(d, step)
+        except ValueError as err:
+            bad.append(str(err))
+            continue
+        if bad:
+            warn(f"warning: {'; '.join(bad)}; restored the newest intact checkpoint, {d / str(step)}")
+        return step, meta, loaded
+    if len(bad) == 1:
+        raise ValueError(bad[0])
+    raise ValueError(f"no intact checkpoint in {d}: " + "; ".join(bad))
+
+
+def _read(d: Path, step: int) -> tuple[dict, dict]:
+    """(meta, arrays) of one step; ValueError naming its folder when any part is damaged."""
+    where = d / str(step)
+    with _quiet_orbax():
+        mgr = _manager(d)
+        try:
+            meta = mgr.restore(step, args=ocp.args.Composite(meta=ocp.args.JsonRestore()))["meta"]
+            items = {"state": ocp.args.StandardRestore()}
+            if meta.get("has_buffer"):
+                items["buffer"] = ocp.args.StandardRestore()
+            loaded = mgr.restore(step, args=ocp.args.Composite(**items))
+        except Exception as err:  # orbax raises many types for damaged files
+            raise ValueError(f"checkpoint {where} is unreadable or corrupt ({type(err).__name__}: "
+                             f"{_first_line(err)})") from None
+        finally:
+            mgr.close()
+    return meta, loaded
+
+
+def _first_line(err: Exception, limit: int = 120) -> str:
+    # tensorstore appends a kilobyte of JSON spec to its messages: keep the readable head.
+    text = str(err).split(" [tensorstore_spec=")[0].splitlines()[0] if str(err) else ""
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _warn(message: str) -> None:
+    print(message, file=sys.stderr)
+
+
+class _DropOrbaxLogs(logging.Filter):
+    def filter(self, record: logging.LogRecord) -> bool:
+        return False
+
+
+@contextlib.contextmanager
+def _quiet_orbax() -> Iterator[None]:
+    """Within the block orbax's absl log records are dropped and abandoned reads stay silent.
+
+    A damaged checkpoint makes orbax log every file it fails on and, when one read fails,
+    the others finish on an asyncio loop that is already closed, each printing an "Event
+    loop is closed" traceback. The failure is reported once, by the caller, instead.
+    """
+    _ignore_closed_loop_callbacks()
+    logger, quiet = logging.getLogger("absl"), _DropOrbaxLogs()
+    logger.addFilter(quiet)
+    try:
+        yield
+    finally:
+        logger.removeFilter(quiet)
+
+
+def _ignore_closed_loop_callbacks() -> None:
+    """Chain a sys.unraisablehook that drops only RuntimeError('Event loop is closed')."""
+    previous = sys.unraisablehook
+    if getattr(previous, "_exojax_closed_loop", False):
+        return
+
+    def hook(unraisable: Any) -> None:
+        exc = unraisable.exc_value
+        if isinstance(exc, RuntimeError) and str(exc) == "Event loop is closed":
+            return  # a read orbax abandoned, completing after its loop closed: nothing to report
+        previous(unraisable)
+
+    hook._exojax_closed_loop = True  # type: ignore[attr-defined]
+    sys.unraisablehook = hook
+
+
+def set_aside(directory: str | Path, above: int) -> list[Path]:
+    """Rename the step folders newer than `above` to `<step>.corrupt`; returns the new paths.
+
+    A resumed run restored from an older step than the newest on disk: the newer (damaged)
+    folders would otherwise count as the newest checkpoints, be kept over fresh ones, and
+    collide with the steps the run saves again.
+    """
+    d = _dir(directory)
+    with _quiet_orbax():
+        newer = [s for s in _manager(d).all_steps() if s > above]
+    moved = []
+    for s in sorted(newer):
+        target = d / f"{s}.corrupt"
+        n = 1
+        while target.exists():
+            n += 1
+            target = d / f"{s}.corrupt-{n}"
+        (d / str(s)).rename(target)
+        moved.append(target)
+    return moved
 
 
 def _fill(template: Any, saved: dict[str, Any], where: Path, part: str) -> Any:
@@ -128,14 +237,15 @@ def _fill(template: Any, saved: dict[str, Any], where: Path, part: str) -> Any:
 def load_meta(directory: str | Path, step: int | None = None) -> dict:
     """The JSON metadata (config, metrics history) of a checkpoint."""
     d = _dir(directory)
-    mgr = _manager(d)
-    step = mgr.latest_step() if step is None else step
-    if step is None:
-        raise FileNotFoundError(f"no checkpoint in {d}")
-    try:
-        return mgr.restore(step, args=ocp.args.Composite(meta=ocp.args.JsonRestore()))["meta"]
-    finally:
-        mgr.close()
+    with _quiet_orbax():
+        mgr = _manager(d)
+        try:
+            step = mgr.latest_step() if step is None else step
+            if step is None:
+                raise FileNotFoundError(f"no checkpoint in {d}")
+            return mgr.restore(step, args=ocp.args.Composite(meta=ocp.args.JsonRestore()))["meta"]
+        finally:
+            mgr.close()
 
 
 def dumps(meta: dict) -> str:
