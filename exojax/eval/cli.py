@@ -1,12 +1,15 @@
 """`exojax evaluate`: Stage 1 / Stage 2 tables and figures for a run or a baseline controller.
 
-    exojax evaluate DIR [--stage 1|2|all] [--patterns FOLDER] [--controller policy|pd|computed-torque|oracle|zero]
-                        [--engine mjx|mujoco] [--seed N] [--repetitions N]
+    exojax evaluate DIR [--stage 1|2|all] [--patterns FOLDER] [--timing assigned|own]
+                        [--controller policy|pd|computed-torque|oracle|zero] [--engine mjx|mujoco]
+                        [--seed N] [--repetitions N] [--out PARENT] [--force]
     exojax evaluate --config experiments/default.toml --controller pd --out DIR [...]
 
 The first form evaluates a training run (DIR/config.toml, DIR/policy/) into
-DIR/eval/<controller>[-mujoco][-<patterns folder>]/. The second evaluates a baseline
-controller on an experiment's env without a trained run, into DIR/<controller>[...]/.
+DIR/eval/<controller>[-mujoco][-<patterns folder>]/ (PARENT/... with --out). The second
+evaluates a baseline controller on an experiment's env without a trained run, into
+DIR/<controller>[...]/. A folder holding an evaluation with other settings is refused
+(--force replaces it); the result table and the Markdown path are printed at the end.
 """
 
 from __future__ import annotations
@@ -23,6 +26,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--stage", choices=("1", "2", "all"), default="all", help="protocol stage (default: all)")
     parser.add_argument("--patterns", type=Path, default=None,
                         help="pattern folder (dataset format): replaces the unseen set in stage 2, the desired set in stage 1")
+    parser.add_argument("--timing", choices=("assigned", "own"), default=None,
+                        help="stage 2 stride times: assigned = the paper's protocol, each pattern assigned to a "
+                             "speed class by rank of its stride time and run at that class's stride time; own = "
+                             "each pattern at its own stride time and speed class (default: assigned for the "
+                             "shipped unseen set, own for a --patterns folder); the assignment is printed and "
+                             "written to settings.json and stage2.md")
     parser.add_argument("--controller", choices=("policy", "pd", "computed-torque", "oracle", "zero"), default=None,
                         help="controller (default: policy for a run, pd with --config)")
     parser.add_argument("--engine", choices=("mjx", "mujoco"), default="mjx",
@@ -33,22 +42,25 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", type=Path, default=None, help="experiment TOML, to evaluate without a run")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                         help="override a config value (with --config), e.g. env.user.kp_range=[50,150]")
-    parser.add_argument("--out", type=Path, default=None, help="output folder (with --config)")
+    parser.add_argument("--out", type=Path, default=None,
+                        help="output folder (with --config); with DIR: instead of DIR/eval")
+    parser.add_argument("--force", action="store_true",
+                        help="replace an evaluation with other settings in the output folder (default: refuse)")
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run the evaluation and print where the tables went and the overall MAE."""
-    from exojax.eval.run import evaluate, evaluate_run, output_name
+    """Run the evaluation and print the overall MAE table and where the Markdown went."""
+    from exojax.eval.run import evaluate, evaluate_run, format_summary, output_name
 
     stages = (1, 2) if args.stage == "all" else (int(args.stage),)
     if args.repetitions is not None and args.repetitions < 1:
         raise ValueError(f"--repetitions {args.repetitions}: must be >= 1")
     if args.run_dir is not None:
-        if args.config is not None or args.out is not None:
-            raise ValueError("give either a run folder DIR or --config with --out, not both")
+        if args.config is not None:
+            raise ValueError("give either a run folder DIR or --config, not both")
         summary = evaluate_run(args.run_dir, stages=stages, controller=args.controller or "policy",
                                engine=args.engine, patterns=args.patterns, seed=args.seed,
-                               repetitions=args.repetitions)
+                               repetitions=args.repetitions, timing=args.timing, force=args.force, out=args.out)
     else:
         if args.out is None:
             raise ValueError("without a run folder, give --out DIR (and optionally --config FILE)")
@@ -65,11 +77,7 @@ def run(args: argparse.Namespace) -> int:
                            patterns=args.patterns, seed=cfg.eval.seed if args.seed is None else args.seed,
                            scales=cfg.eval.scales,
                            repetitions=cfg.eval.repetitions if args.repetitions is None else args.repetitions,
-                           unseen_set=cfg.eval.unseen_set,
+                           unseen_set=cfg.eval.unseen_set, timing=args.timing, force=args.force,
                            header={"config": str(args.config) if args.config else "defaults"})
-    print(f"wrote {summary['out_dir']}")
-    for stage, s in summary["stages"].items():
-        mae = ", ".join(f"{r['joint']} {r['mae_deg_mean']:.2f} ± {r['mae_deg_sd']:.2f}" for r in s["overall"])
-        print(f"stage {stage}: {s['episodes']} episodes, {s['failures']} failures, MAE deg: {mae}"
-              f" ({s['wall_s']:.0f} s)")
+    print(format_summary(summary))
     return 0

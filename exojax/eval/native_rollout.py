@@ -104,10 +104,12 @@ def make(name: str, env: NativeExoGaitEnv, *, policy_dir: str | Path | None = No
 
 
 def run_protocol_native(env: NativeExoGaitEnv, protocol: Protocol, controller: NativeController, *,
-                        seed: int, key_offset: int = 0) -> RolloutResult:
+                        seed: int, key_offset: int = 0,
+                        progress: Callable[[int, int], None] | None = None) -> RolloutResult:
     """All episodes of `protocol` in native MuJoCo, one after another (deterministic).
 
     Episode i starts from the MJX rollout's reset noise of episode `key_offset + i`.
+    `progress(done, n)` is called after every tenth of the episodes.
     """
     if list(env.desired_set.names) != list(protocol.patterns.names):
         raise ValueError("the native env's desired set is not the protocol's pattern set")
@@ -150,5 +152,7 @@ def run_protocol_native(env: NativeExoGaitEnv, protocol: Protocol, controller: N
             obs = obs1
             if done:
                 break
+        if progress is not None and ((i + 1) % max(1, n // 10) == 0 or i + 1 == n):
+            progress(i + 1, n)
     return RolloutResult(metrics=_summarise(acc, joints), angle_deg=ang, goal_deg=goal, exo_torque=exo_tr,
                          joint_names=joints)

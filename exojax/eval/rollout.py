@@ -22,6 +22,7 @@ Per episode (all degrees / N m / J, joints in the env's tracked order):
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -160,13 +161,15 @@ def _summarise(acc: dict[str, np.ndarray], joints: tuple[str, ...]) -> dict[str,
 def run_specs(env, controller: Controller, specs: EpisodeSpec, *, seed: int, batch_size: int = 200,
               params_per_episode: bool = False, devices: list | None = None,
               length: int | None = None, params: Any = None,
-              key_index: np.ndarray | None = None) -> RolloutResult:
+              key_index: np.ndarray | None = None,
+              progress: Callable[[int, int], None] | None = None) -> RolloutResult:
     """Roll out every episode of `specs` (batched EpisodeSpec, numpy leaves) with `controller`.
 
     `params` replaces the controller's own params; with `params_per_episode` they carry a
     leading episode axis (a gain search), otherwise all episodes share them. `key_index`:
     episode e resets with key fold_in(PRNGKey(seed), key_index[e]) (default e), so repeats of
-    one episode under several controllers can start from the same state.
+    one episode under several controllers can start from the same state. `progress(done, n)`
+    is called after every batch.
     """
     n = int(np.shape(specs.desired_index)[0])
     if n == 0:
@@ -194,6 +197,8 @@ def run_specs(env, controller: Controller, specs: EpisodeSpec, *, seed: int, bat
         out = jax.tree_util.tree_map(lambda x: np.asarray(x).reshape((batch,) + x.shape[2:]), out)
         take = min(batch, n - start)
         chunks.append(jax.tree_util.tree_map(lambda x: x[:take], out))
+        if progress is not None:
+            progress(start + take, n)
     acc, ang, goal, exo = jax.tree_util.tree_map(lambda *xs: np.concatenate(xs), *chunks)
     acc = {k: np.asarray(v, np.float64) for k, v in acc.items()}
     return RolloutResult(metrics=_summarise(acc, joints), angle_deg=ang, goal_deg=goal, exo_torque=exo,
@@ -201,12 +206,13 @@ def run_specs(env, controller: Controller, specs: EpisodeSpec, *, seed: int, bat
 
 
 def run_protocol(env, protocol: Protocol, controller: Controller, *, seed: int, batch_size: int = 200,
-                 devices: list | None = None) -> RolloutResult:
+                 devices: list | None = None, progress: Callable[[int, int], None] | None = None) -> RolloutResult:
     """All episodes of `protocol` on `env` (whose desired set must be `protocol.patterns`)."""
     if list(env.desired_set.names) != list(protocol.patterns.names):
         raise ValueError("the env's desired set is not the protocol's pattern set: build the env with "
                          "desired=protocol.patterns")
-    return run_specs(env, controller, specs_of(protocol), seed=seed, batch_size=batch_size, devices=devices)
+    return run_specs(env, controller, specs_of(protocol), seed=seed, batch_size=batch_size, devices=devices,
+                     progress=progress)
 
 
 def per_episode_params(params: Any, n: int) -> Any:

@@ -14,19 +14,29 @@
   `training_reward.png` when DIR/metrics.csv exists).
 
 Patterns: Stage 1 runs the mean pattern of every speed class of the desired set; Stage 2 the
-unseen set, each pattern assigned to a speed class (`exojax.eval.protocol`). `patterns`
-(a folder in the dataset format) replaces the unseen set in Stage 2; in Stage 1 it replaces
-the desired set: its `mean` pattern per speed class, or, when it has none, every pattern at
-its own stride time. Episodes with a physics failure stay in the tables (their MAE is over
-the steps before the failure) and are counted in the Markdown.
+unseen set. `patterns` (a folder in the dataset format) replaces the unseen set in Stage 2;
+in Stage 1 it replaces the desired set: its `mean` pattern per speed class, or, when it has
+none, every pattern at its own stride time. Stage 2 timing: `assigned` (the paper's: each
+pattern assigned to a speed class and run at that class's stride time, `exojax.eval.protocol`)
+or `own` (each pattern at its own stride time, labelled with its own speed class); default
+`assigned` for the configured unseen set, `own` for any other `patterns` folder. The
+assignment used is printed and written to settings.json and stage2.md. Episodes with a
+physics failure stay in the tables (their MAE is over the steps before the failure) and are
+counted in the Markdown.
+
+Results are never mixed: a folder that holds an evaluation with other settings (`COMPARED`)
+is refused (EvalFolderError) before anything compiles, unless `force`; with the same
+settings a rerun replaces it.
 """
 
 from __future__ import annotations
 
 import json
+import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 import numpy as np
 
@@ -41,6 +51,16 @@ GROUPS = (
 )
 STAGE_TITLES = {1: "Stage 1 (seen patterns)", 2: "Stage 2 (unseen patterns)"}
 ENGINES = ("mjx", "mujoco")
+TIMINGS = ("assigned", "own")
+SETTINGS = "settings.json"
+# What makes two evaluations in one folder the same; anything else (wall time, paths of the
+# run folder) may differ between reruns.
+COMPARED = ("controller", "engine", "patterns", "seed", "scales", "repetitions", "stages", "timing", "unseen_set")
+LEGACY = {"timing": "assigned"}  # settings.json written before `timing` existed: always the rank assignment
+
+
+class EvalFolderError(FileExistsError):
+    """An output folder that holds an evaluation with other settings."""
 
 
 def output_name(controller: str, engine: str = "mjx", patterns: str | Path | None = None) -> str:
@@ -53,17 +73,155 @@ def output_name(controller: str, engine: str = "mjx", patterns: str | Path | Non
     return name
 
 
-def stage_pattern_set(stage: int, desired, unseen, override=None):
-    """The desired patterns of `stage`, with a user's folder `override` (a PatternSet) if given."""
+def default_timing(patterns: str | Path | None, unseen_set: str | Path = "unseen") -> str:
+    """Stage 2 timing when none is given: `assigned` for the configured unseen set, `own` for a user's folder."""
+    from exojax.gait.pattern import resolve_set_folder
+
+    if patterns is None or Path(patterns).resolve() == resolve_set_folder(unseen_set).resolve():
+        return "assigned"
+    return "own"
+
+
+def stage_pattern_set(stage: int, desired, unseen, override=None, timing: str = "assigned"):
+    """The desired patterns of `stage`, with a user's folder `override` (a PatternSet) if given.
+
+    Stage 2 with timing `assigned`: each pattern runs at the stride time of its assigned
+    speed class (`stage_patterns`); `own`: at its own stride time, with its own class label.
+    """
     from exojax.gait import PatternSet
 
+    if timing not in TIMINGS:
+        raise ValueError(f"timing {timing!r}: must be one of {', '.join(TIMINGS)}")
     if stage == 2:
-        return stage_patterns(2, desired, override if override is not None else unseen)
+        source = override if override is not None else unseen
+        if timing == "own":
+            if source is None or len(source) == 0:
+                raise ValueError("stage 2 needs a non-empty unseen pattern set")
+            return PatternSet(tuple(source), source.folder, source.set)
+        return stage_patterns(2, desired, source)
     if override is None:
         return stage_patterns(1, desired)
     if any(p.statistic == "mean" for p in override):
         return stage_patterns(1, override)
     return PatternSet(tuple(override), override.folder, override.set)
+
+
+def assignment(patterns, source) -> list[dict]:
+    """Per pattern: the speed class and stride time it runs at, and its own (from `source`, the folder's set)."""
+    own = {p.name: p for p in source}
+    return [{"pattern": p.name, "speed_class": p.speed_class, "stride_time_s": round(float(p.stride_time_s), 4),
+             "own_speed_class": own[p.name].speed_class,
+             "own_stride_time_s": round(float(own[p.name].stride_time_s), 4)} for p in patterns]
+
+
+def _timing_note(timing: str) -> str:
+    if timing == "assigned":
+        return ("assigned: each pattern runs at the stride time of the speed class it is assigned to (the paper's "
+                "protocol; --timing own keeps its own)")
+    return "own: each pattern runs at its own stride time and speed class (--timing assigned: the paper's assignment)"
+
+
+def assignment_lines(rows: list[dict], timing: str) -> list[str]:
+    """The Stage 2 assignment as text, one line per pattern: pattern -> speed class -> stride time."""
+    lines = [f"stage 2 timing: {_timing_note(timing)}"]
+    for r in rows:
+        own = "" if timing == "own" else f" (own: {r['own_speed_class']}, {r['own_stride_time_s']:.3f} s)"
+        lines.append(f"  {r['pattern']} -> {r['speed_class']} -> {r['stride_time_s']:.3f} s{own}")
+    return lines
+
+
+def _assignment_markdown(rows: list[dict], timing: str) -> list[str]:
+    table = [{"pattern": r["pattern"], "speed class": r["speed_class"], "stride time (s)": f"{r['stride_time_s']:.3f}",
+              "own speed class": r["own_speed_class"], "own stride time (s)": f"{r['own_stride_time_s']:.3f}"}
+             for r in rows]
+    return [tables.markdown(table, f"Pattern timing ({_timing_note(timing)})")]
+
+
+def settings_diff(old: dict[str, Any], new: dict[str, Any]) -> list[str]:
+    """The COMPARED settings that differ between two settings.json contents, as 'key: old -> new'."""
+    new = json.loads(json.dumps(new))  # tuples -> lists, as read back
+    diff = []
+    for k in COMPARED:
+        a = old.get(k, LEGACY.get(k))
+        if k == "patterns" and a not in (None, "dataset sets"):
+            a = str(Path(a).resolve())  # older files hold the path as typed
+        if a != new.get(k):
+            diff.append(f"{k}: {a!r} -> {new.get(k)!r}")
+    return diff
+
+
+def _result_files(out_dir: Path) -> list[Path]:
+    """The files an evaluation writes (and only those: a rerun never deletes anything else)."""
+    if not out_dir.is_dir():
+        return []
+    names = {SETTINGS, "training_reward.png"}
+    return sorted(f for f in out_dir.iterdir()
+                  if f.is_file() and (f.name in names or f.name.startswith(("stage1", "stage2"))))
+
+
+def check_output(out_dir: str | Path, settings: dict[str, Any], *, force: bool = False) -> list[Path]:
+    """Refuse (EvalFolderError) an `out_dir` holding an evaluation with other settings, unless `force`.
+
+    Returns the earlier result files to replace (none for a new folder). Call before any compile.
+    """
+    out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise EvalFolderError(f"{out_dir} exists and is not a folder")
+    old_files = _result_files(out_dir)
+    if force or not old_files:
+        return old_files
+    hint = "pass --force to replace it, or --out another folder"
+    path = out_dir / SETTINGS
+    if not path.is_file():
+        raise EvalFolderError(f"{out_dir} holds evaluation results without {SETTINGS} (interrupted, or written "
+                              f"by an older exojax); refusing to mix results: {hint}")
+    try:
+        old = json.loads(path.read_text())
+    except ValueError as err:
+        raise EvalFolderError(f"{path}: not valid JSON ({err}); refusing to overwrite {out_dir}: {hint}") from None
+    diff = settings_diff(old, settings)
+    if diff:
+        raise EvalFolderError(f"{out_dir} already holds an evaluation with other settings ({'; '.join(diff)}); "
+                              f"refusing to overwrite it: {hint}")
+    return old_files
+
+
+class BatchProgress:
+    """Episodes done in a stage: a tqdm bar on a terminal, else one line per call."""
+
+    def __init__(self, total: int, label: str, stream: TextIO | None = None) -> None:
+        self.stream = stream if stream is not None else sys.stderr
+        self.total, self.label, self.bar, self.done = total, label, None, 0
+        if getattr(self.stream, "isatty", lambda: False)():
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, desc=label, unit="episode", file=self.stream)
+
+    def __call__(self, done: int, total: int) -> None:
+        if self.bar is not None:
+            self.bar.update(done - self.done)
+        else:
+            print(f"{self.label}: {done}/{total} episodes", file=self.stream, flush=True)
+        self.done = done
+
+    def close(self) -> None:
+        """End the bar (a no-op for lines)."""
+        if self.bar is not None:
+            self.bar.close()
+
+
+def format_summary(summary: dict) -> str:
+    """The overall MAE per joint (mean ± SD, deg) of every stage and where its Markdown is."""
+    rows = []
+    for stage, s in summary["stages"].items():
+        row = {"stage": stage, "episodes": s["episodes"], "failures": s["failures"]}
+        row.update({r["joint"]: f"{r['mae_deg_mean']:.2f} ± {r['mae_deg_sd']:.2f}" for r in s["overall"]})
+        rows.append(row)
+    lines = [tables.markdown(rows, "Overall MAE (deg, mean ± SD over episodes)").rstrip("\n"), ""]
+    for stage, s in summary["stages"].items():
+        wall = f" ({s['wall_s']:.0f} s)" if "wall_s" in s else ""
+        lines.append(f"stage {stage}: {s.get('markdown', summary['out_dir'])}{wall}")
+    return "\n".join(lines)
 
 
 def _episode_rows(protocol, result) -> list[dict]:
@@ -88,8 +246,11 @@ def _interaction_table(episodes: list[dict], joints: tuple[str, ...]) -> list[di
 
 
 def write_stage(out_dir: Path, stage: int, protocol, result, *, header: dict[str, Any],
-                metrics_csv: Path | None = None) -> dict:
-    """Write the CSV / Markdown tables and figures of one stage; returns its summary."""
+                metrics_csv: Path | None = None, timing: list[dict] | None = None) -> dict:
+    """Write the CSV / Markdown tables and figures of one stage; returns its summary.
+
+    `timing`: the Stage 2 assignment rows (`assignment`), shown under the header.
+    """
     from exojax.eval import figures
 
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -103,6 +264,8 @@ def write_stage(out_dir: Path, stage: int, protocol, result, *, header: dict[str
     fails = int(sum(e["failure"] for e in episodes))
     md += [f"- episodes: {len(episodes)}, physics failures: {fails}", "",
            "MAE = mean absolute tracking error of one episode (degrees); mean ± SD over episodes.", ""]
+    if timing is not None:
+        md += _assignment_markdown(timing, header.get("timing", "assigned"))
     md.append(tables.markdown(overall, "Overall MAE (deg)"))
     for suffix, key, label in GROUPS:
         rows = tables.grouped(episodes, key)
@@ -123,18 +286,24 @@ def write_stage(out_dir: Path, stage: int, protocol, result, *, header: dict[str
             figs.append(fig)
     md += ["## Figures", ""] + [f"![{f.stem}]({f.name})" for f in figs]
     (out_dir / f"{p}.md").write_text("\n".join(md) + "\n")
-    return {"overall": overall, "episodes": len(episodes), "failures": fails,
+    return {"overall": overall, "episodes": len(episodes), "failures": fails, "markdown": str(out_dir / f"{p}.md"),
             "files": sorted(str(f.name) for f in out_dir.glob(f"{p}*"))}
 
 
 def evaluate(env_config, out_dir: str | Path, *, stages=(1, 2), controller: str = "pd", engine: str = "mjx",
              patterns: str | Path | None = None, seed: int = 0, scales=SCALES, repetitions: int = REPETITIONS,
              unseen_set: str = "unseen", policy_dir: str | Path | None = None, metrics_csv: Path | None = None,
-             batch_size: int = 200, header: dict | None = None) -> dict:
-    """Run `controller` on the protocol's `stages` for `env_config`; write everything to `out_dir`."""
+             batch_size: int = 200, header: dict | None = None, timing: str | None = None,
+             force: bool = False, stream: TextIO | None = None) -> dict:
+    """Run `controller` on the protocol's `stages` for `env_config`; write everything to `out_dir`.
+
+    timing: Stage 2 timing (`TIMINGS`; default `default_timing`). force: replace an
+    evaluation with other settings in `out_dir`. Progress and the plan go to `stream` (stderr).
+    """
     from exojax import gait
     from exojax.eval import controllers as C
 
+    log = stream if stream is not None else sys.stderr
     if engine not in ENGINES:
         raise ValueError(f"engine {engine!r}: must be one of {', '.join(ENGINES)}")
     if controller not in C.NAMES:
@@ -142,48 +311,83 @@ def evaluate(env_config, out_dir: str | Path, *, stages=(1, 2), controller: str 
     stages = tuple(int(s) for s in stages)
     if not stages or any(s not in (1, 2) for s in stages):
         raise ValueError(f"stages {stages}: must be 1, 2 or both")
+    timing = default_timing(patterns, unseen_set) if timing is None else timing
+    if timing not in TIMINGS:
+        raise ValueError(f"timing {timing!r}: must be one of {', '.join(TIMINGS)}")
     # Load every pattern set first: a malformed folder stops before any compile.
     override = gait.load_set(patterns) if patterns is not None else None
     desired = gait.load_set(env_config.desired_set)
     baseline = gait.load_set(env_config.baseline_set)
     unseen = gait.load_set(unseen_set) if 2 in stages and override is None else None
-    from exojax.sim.model import build_model
-
-    model = build_model(env_config.model)
     env_config = C.env_config_for(controller, env_config)  # zero: torque drive; impedance baselines: feedback
     out_dir = Path(out_dir)
     u = env_config.user
-    head = {"controller": controller, "engine": engine, "drive": env_config.drive, "seed": seed,
-            "patterns": str(patterns) if patterns is not None else "dataset sets", **(header or {})}
-    summary: dict[str, Any] = {"out_dir": str(out_dir), "stages": {}}
+    plans = []
     for stage in stages:
-        pats = stage_pattern_set(stage, desired, unseen, override)
+        pats = stage_pattern_set(stage, desired, unseen, override, timing)
         prot = build_protocol(stage, pats, baseline, seed=seed, kp_range=u.kp_range, kd_range=u.kd_range,
                               torque_limit_range=u.torque_limit_range, scales=tuple(scales),
                               repetitions=repetitions)
+        rows = assignment(pats, override if override is not None else unseen) if stage == 2 else None
+        plans.append((stage, pats, prot, rows))
+    settings = {"controller": controller, "engine": engine, "drive": env_config.drive, "seed": seed,
+                "patterns": str(Path(patterns).resolve()) if patterns is not None else "dataset sets",
+                **(header or {}), "stages": list(stages), "scales": list(scales), "repetitions": repetitions,
+                "unseen_set": str(unseen_set), "timing": timing}
+    _prepare_output(out_dir, settings, next((r for *_, r in plans if r is not None), None), force=force, log=log)
+    from exojax.sim.model import build_model
+
+    model = build_model(env_config.model)
+    head = {k: settings[k] for k in ("controller", "engine", "drive", "seed", "patterns", *(header or {}))}
+    summary: dict[str, Any] = {"out_dir": str(out_dir), "stages": {}}
+    for i, (stage, pats, prot, rows) in enumerate(plans):
+        if engine == "mjx" and i == 0:
+            print("compiling the evaluation (about a minute)", file=log, flush=True)
+        progress = BatchProgress(len(prot), f"stage {stage}", log)
         t0 = time.perf_counter()
-        if engine == "mjx":
-            from exojax.eval.rollout import run_protocol
-            from exojax.sim.env import ExoGaitEnv
-
-            env = ExoGaitEnv(env_config, model=model, desired=pats, baseline=baseline)
-            ctrl = C.make(controller, env, policy_dir=policy_dir)
-            result = run_protocol(env, prot, ctrl, seed=seed, batch_size=batch_size)
-        else:
-            from exojax.eval import native_rollout as N
-            from exojax.sim.native import NativeExoGaitEnv
-
-            env = NativeExoGaitEnv(env_config, model=model, desired=pats, baseline=baseline)
-            result = N.run_protocol_native(env, prot, N.make(controller, env, policy_dir=policy_dir), seed=seed)
+        try:
+            result = _rollout(engine, env_config, model, pats, baseline, prot, controller, policy_dir=policy_dir,
+                              seed=seed, batch_size=batch_size, progress=progress)
+        finally:
+            progress.close()
         wall = time.perf_counter() - t0
-        s = write_stage(out_dir, stage, prot, result, header={**head, "wall_s (incl. compile)": f"{wall:.0f}"},
-                        metrics_csv=metrics_csv)
+        stage_head = {**head, **({"timing": timing} if stage == 2 else {}), "wall_s (incl. compile)": f"{wall:.0f}"}
+        s = write_stage(out_dir, stage, prot, result, header=stage_head, metrics_csv=metrics_csv, timing=rows)
         s["wall_s"] = wall
         summary["stages"][stage] = s
-    (out_dir / "settings.json").write_text(json.dumps(
-        {**head, "stages": list(stages), "scales": list(scales), "repetitions": repetitions,
-         "unseen_set": str(unseen_set)}, indent=2) + "\n")
     return summary
+
+
+def _prepare_output(out_dir: Path, settings: dict[str, Any], rows: list[dict] | None, *, force: bool,
+                    log: TextIO) -> None:
+    """Check the folder (before any compile), print the Stage 2 assignment, write settings.json."""
+    stale = check_output(out_dir, settings, force=force)
+    if rows is not None:
+        print("\n".join(assignment_lines(rows, settings["timing"])), file=log)
+    for f in stale:  # same settings (or --force): the old results go, none are mixed with the new
+        f.unlink()
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / SETTINGS).write_text(json.dumps({**settings, "stage2_assignment": rows}, indent=2) + "\n")
+
+
+def _rollout(engine: str, env_config, model, pats, baseline, prot, controller: str, *, policy_dir, seed: int,
+             batch_size: int, progress: Callable[[int, int], None]):
+    """Build the env of one stage and run its protocol (the compile and the rollouts)."""
+    from exojax.eval import controllers as C
+
+    if engine == "mjx":
+        from exojax.eval.rollout import run_protocol
+        from exojax.sim.env import ExoGaitEnv
+
+        env = ExoGaitEnv(env_config, model=model, desired=pats, baseline=baseline)
+        ctrl = C.make(controller, env, policy_dir=policy_dir)
+        return run_protocol(env, prot, ctrl, seed=seed, batch_size=batch_size, progress=progress)
+    from exojax.eval import native_rollout as N
+    from exojax.sim.native import NativeExoGaitEnv
+
+    env = NativeExoGaitEnv(env_config, model=model, desired=pats, baseline=baseline)
+    return N.run_protocol_native(env, prot, N.make(controller, env, policy_dir=policy_dir), seed=seed,
+                                 progress=progress)
 
 
 def _load_run_config(run_dir: Path):
@@ -197,20 +401,22 @@ def _load_run_config(run_dir: Path):
 
 def evaluate_run(run_dir: str | Path, *, stages=(1, 2), controller: str = "policy", engine: str = "mjx",
                  patterns: str | Path | None = None, seed: int | None = None,
-                 repetitions: int | None = None) -> dict:
+                 repetitions: int | None = None, timing: str | None = None, force: bool = False,
+                 out: str | Path | None = None) -> dict:
     """Evaluate a run folder: writes DIR/eval/<controller>[-mujoco][-<patterns>]/; returns the summary.
 
     The env, protocol seed (default: the run's eval.seed), scales and repetitions come from
-    DIR/config.toml; the policy from DIR/policy/.
+    DIR/config.toml; the policy from DIR/policy/. `out` replaces DIR/eval as the parent
+    folder; timing and force as in `evaluate`.
     """
     run_dir = Path(run_dir)
     cfg = _load_run_config(run_dir)
     policy_dir = run_dir / "policy"
     if controller == "policy" and not (policy_dir / "manifest.json").is_file():
         raise FileNotFoundError(f"{policy_dir}/manifest.json does not exist: export the run first (exojax export)")
-    out = run_dir / "eval" / output_name(controller, engine, patterns)
-    return evaluate(cfg.env, out, stages=stages, controller=controller, engine=engine, patterns=patterns,
+    folder = (run_dir / "eval" if out is None else Path(out)) / output_name(controller, engine, patterns)
+    return evaluate(cfg.env, folder, stages=stages, controller=controller, engine=engine, patterns=patterns,
                     seed=cfg.eval.seed if seed is None else seed, scales=cfg.eval.scales,
                     repetitions=cfg.eval.repetitions if repetitions is None else repetitions,
                     unseen_set=cfg.eval.unseen_set, policy_dir=policy_dir if controller == "policy" else None,
-                    metrics_csv=run_dir / "metrics.csv", header={"run": str(run_dir)})
+                    metrics_csv=run_dir / "metrics.csv", header={"run": str(run_dir)}, timing=timing, force=force)

@@ -101,11 +101,12 @@ def run(args: argparse.Namespace) -> int:
     print(f"run folder: {result.run_dir}  ({result.env_steps:,d}/{result.total_env_steps:,d} env steps, "
           f"{'complete' if result.complete else 'stopped'})")
     if args.evaluate and result.complete:
-        from exojax.pipeline.export import load_evaluate_run, summarize
+        from exojax.pipeline.export import load_evaluate_run
 
         evaluate_run = load_evaluate_run()
         if evaluate_run is not None:
-            stages = tuple(cfg.eval.stages)
-            out = evaluate_run(run_dir, stages=stages, controller="policy", engine="mjx")
-            print(f"evaluated stages {', '.join(map(str, stages))}: {summarize(out)}")
+            from exojax.eval.run import format_summary
+
+            out = evaluate_run(run_dir, stages=tuple(cfg.eval.stages), controller="policy", engine="mjx")
+            print(format_summary(out))
     return 0
