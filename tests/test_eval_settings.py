@@ -248,3 +248,15 @@ def test_train_evaluate_prints_the_result_table(tmp_path: Path, monkeypatch, cap
     out = capsys.readouterr().out
     assert "| 1 | 2 | 0 | 1.00 ± 0.25 | 1.00 ± 0.25 | 1.00 ± 0.25 |" in out
     assert f"stage 1: {run_dir / 'eval' / 'policy' / 'stage1.md'}" in out
+
+
+def test_a_run_folder_can_be_evaluated_into_another_out(tmp_path: Path, stub, capsys):
+    from exojax.experiment import EvalConfig, ExperimentConfig, save_resolved
+
+    run = tmp_path / "run"
+    run.mkdir()
+    save_resolved(ExperimentConfig(eval=EvalConfig(repetitions=1, scales=(1.0,))), run / "config.toml")
+    args = ["evaluate", str(run), "--controller", "zero", "--engine", "mujoco", "--stage", "1"]
+    assert cli.main([*args, "--out", str(tmp_path / "elsewhere")]) == 0
+    assert (tmp_path / "elsewhere" / "zero-mujoco" / "stage1.md").is_file() and not (run / "eval").exists()
+    assert str(tmp_path / "elsewhere" / "zero-mujoco" / "stage1.md") in capsys.readouterr().out
