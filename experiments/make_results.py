@@ -162,7 +162,7 @@ DRIVE_ROWS = (
     ("impedance", "PD driver, zero action (`pd`)", ("driver/pd",)),
     ("impedance", "computed torque at physics rate", ("driver/computed-torque",)),
     ("impedance", "oracle: computed torque that knows the user's torque", ("driver/oracle",)),
-    ("impedance", "DDPG, setpoint offsets +-2 deg (300 k env steps), seeds 0-2", ("driver/ddpg_offset2/members/*",)),
+    ("impedance", "DDPG, setpoint offsets +-0.5 deg (300 k env steps), seeds 0-2", ("driver/ddpg/members/*",)),
 )
 # The driver with its damping in the actuator (`env.driver.damping = "implicit"`): MJX keeps that
 # damping implicit even while the motor saturates, native MuJoCo does not (summary only).

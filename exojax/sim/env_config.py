@@ -163,8 +163,8 @@ class ResidualConfig:
 
 # Gains of the physics-rate driver per joint (hip, knee, ankle) for physics_dt = 1 ms:
 # the grid search of `exojax.eval.tune --drive impedance` on the training patterns.
-DRIVER_KP = (100000.0, 50000.0, 50000.0)  # N m / rad
-DRIVER_KD = (300.0, 100.0, 600.0)  # N m s / rad
+DRIVER_KP = (100000.0, 100000.0, 50000.0)  # N m / rad
+DRIVER_KD = (200.0, 200.0, 100.0)  # N m s / rad
 
 
 @dataclasses.dataclass(frozen=True)
@@ -184,7 +184,7 @@ class DriverConfig:
     """
 
     action: Literal["offset", "torque", "offset+torque"] = "offset"
-    offset_range_deg: float = 2.0
+    offset_range_deg: float = 0.5
     torque_range: float = 50.0  # N m
     kp: tuple[float, float, float] = DRIVER_KP
     kd: tuple[float, float, float] = DRIVER_KD
