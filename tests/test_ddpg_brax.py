@@ -9,6 +9,7 @@ test looks at the last three chunks (24 k env steps) of a 200 k-step run (~100 s
 """
 
 import numpy as np
+import pytest
 from brax.envs import get_environment
 
 from exojax.agents import ddpg
@@ -21,6 +22,9 @@ def _pendulum():
     return wrap_for_training(get_environment("inverted_pendulum", backend="mjx"), episode_length=1000)
 
 
+# Slow (100-360 s), and its outcome is not stable across CPUs: on some x86 hosts the same seed
+# ends near 2.5 (the run's curve is not monotone, see above), so it stays out of the default run.
+@pytest.mark.slow
 def test_learns_inverted_pendulum_with_default_config():
     res = ddpg.train(_pendulum(), ddpg.Config(), seed=0, num_env_steps=200_000, iterations_per_chunk=500)
     returns = [r["episode/return"] for r in res.metrics if r["episodes"] > 0]
