@@ -2,7 +2,8 @@
 
 The user's torque is recomputed every `env.user.update_dt` and held, so the user alone (`zero`)
 should track the same at every physics_dt; the driver's PD gains (tuned at 1 ms) show what a
-coarser physics step costs. Stage 1 protocol with 2 repetitions (80 episodes), eval seed 0.
+coarser physics step costs. Stage 1 protocol with 1 repetition (40 episodes), eval seed 0; the driver's gains are
+the defaults (tuned at 1 ms), so a failure at 5 ms says those gains need the finer step.
 
     python experiments/physics_dt.py [--out docs/results/driver/physics_dt.csv]
 """
@@ -16,10 +17,8 @@ from pathlib import Path
 
 from exojax.devices import configure_host_devices
 
-# (physics_dt s, user update_dt s, driver damping): 2 ms needs a user update that is a multiple of
-# it; the last row is the explicit law at the gains the implicit driver was tuned to.
-SETTINGS = ((0.005, 0.005, "implicit"), (0.001, 0.005, "implicit"), (0.005, 0.01, "implicit"),
-            (0.002, 0.01, "implicit"), (0.001, 0.01, "implicit"), (0.001, 0.005, "explicit"))
+# (physics_dt s, user update_dt s): 2 ms needs a user update that is a multiple of it.
+SETTINGS = ((0.005, 0.005), (0.001, 0.005), (0.005, 0.01), (0.002, 0.01), (0.001, 0.01))
 CONTROLLERS = ("zero", "pd")
 
 
@@ -28,7 +27,7 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--config", type=Path, default=Path(__file__).parent / "default.toml")
     p.add_argument("--out", type=Path, default=Path("docs/results/driver/physics_dt.csv"))
-    p.add_argument("--repetitions", type=int, default=2)
+    p.add_argument("--repetitions", type=int, default=1)
     a = p.parse_args()
     configure_host_devices()
 
@@ -47,16 +46,15 @@ def main() -> None:
     prot = build_protocol(1, pats, baseline, seed=0, kp_range=u.kp_range, kd_range=u.kd_range,
                           torque_limit_range=u.torque_limit_range, scales=SCALES, repetitions=a.repetitions)
     rows = []
-    for dt, upd, damping in SETTINGS:
+    for dt, upd in SETTINGS:
         cfg = dataclasses.replace(base, model=dataclasses.replace(base.model, physics_dt=dt),
-                                  user=dataclasses.replace(base.user, update_dt=upd),
-                                  driver=dataclasses.replace(base.driver, damping=damping))
-        for name in CONTROLLERS if damping == "implicit" else ("pd",):
+                                  user=dataclasses.replace(base.user, update_dt=upd))
+        for name in CONTROLLERS:
             env_cfg = C.env_config_for(name, cfg)
             env = ExoGaitEnv(env_cfg, desired=pats, baseline=baseline)
             t0 = time.perf_counter()
             res = run_protocol(env, prot, C.make(name, env), seed=0)
-            row = {"controller": name, "drive": env_cfg.drive, "damping": damping if name == "pd" else "",
+            row = {"controller": name, "drive": env_cfg.drive,
                    "physics_dt_ms": dt * 1e3, "user_update_dt_ms": upd * 1e3}
             for j in ("hip", "knee", "ankle"):
                 row[f"mae_{j}_deg"] = float(res.metrics[f"mae_{j}_deg"].mean())

@@ -105,7 +105,7 @@ def test_driver_torque_is_the_law_by_hand(one_step, damping):
 
 
 def test_implicit_damping_lives_in_the_actuator_and_torque_drive_is_untouched():
-    cfg = _cfg()
+    cfg = _cfg(damping="implicit")
     model = build_model(cfg.model)
     env = ExoGaitEnv(cfg, model=model)
     exo = np.asarray(env._exo_act)

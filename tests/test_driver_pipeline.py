@@ -50,7 +50,7 @@ def test_manifest_describes_the_driver_and_the_loader_reproduces_jax(runs):
     names = manifest["action"]["names"]
     assert names[:3] == ["exo_hip_r.offset", "exo_knee_r.offset", "exo_ankle_r.offset"]
     assert names[3:] == ["exo_hip_r.torque", "exo_knee_r.torque", "exo_ankle_r.torque"]
-    np.testing.assert_allclose(manifest["action"]["scale"], [np.deg2rad(2.0)] * 3 + [50.0] * 3)
+    np.testing.assert_allclose(manifest["action"]["scale"], [np.deg2rad(0.5)] * 3 + [50.0] * 3)
     pol = np_policy.load(a / "policy")
     assert pol.action_size == 6
     obs = np.random.default_rng(0).normal(0.0, 1.0, (16, pol.obs_size))

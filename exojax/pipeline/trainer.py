@@ -28,10 +28,25 @@ from exojax.pipeline import policy_io
 from exojax.pipeline import runs
 
 
+class _CurrentStderr:
+    """Writes to whatever `sys.stderr` is when written to: a default argument bound to
+    `sys.stderr` at import keeps a stream that a caller (a test's capture, a notebook) may
+    have replaced and closed since."""
+
+    def write(self, text: str) -> int:
+        return sys.stderr.write(text)
+
+    def flush(self) -> None:
+        sys.stderr.flush()
+
+
+STDERR = _CurrentStderr()
+
+
 class RunLog:
     """Timestamped lines to `train.log` (always) and to a stream (unless quiet)."""
 
-    def __init__(self, path: Path, stream: TextIO | None = sys.stderr) -> None:
+    def __init__(self, path: Path, stream: TextIO | None = STDERR) -> None:
         self.path, self.stream = path, stream
 
     def __call__(self, msg: str, *, echo: bool = True) -> None:
@@ -134,7 +149,7 @@ def compile_chunk(chunk: Any, state: Any) -> tuple[Callable[[Any], Any], float]:
 
 
 def run_session(run_dir: Path, cfg: ExperimentConfig, *, resume: bool, require_checkpoint: bool = False,
-                stop_after: int | None = None, progress: str | None = None, stream: TextIO | None = sys.stderr,
+                stop_after: int | None = None, progress: str | None = None, stream: TextIO | None = STDERR,
                 argv: list[str] | None = None) -> SessionResult:
     """Train (or continue) the run in `run_dir` to `cfg.train.num_env_steps` (whole chunks).
 
