@@ -33,11 +33,10 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 import numpy as np
-from mujoco import mjx
 
 from exojax import policy as np_policy
 from exojax.eval.desired import desired_state
-from exojax.sim import env_config
+from exojax.sim import driver, env_config
 from exojax.sim.observation import feature_indices
 
 NAMES = ("zero", "pd", "computed-torque", "oracle", "policy")
@@ -121,8 +120,6 @@ def computed_torque(env, wn=CT_WN, zeta=CT_ZETA, *, lookahead: float = CT_LOOKAH
     sides = env.config.actuated_sides
     q_idx = jnp.asarray(np.concatenate([env.model.qpos_joint[s] for s in sides]))
     v_idx = jnp.asarray(np.concatenate([env.model.qvel_joint[s] for s in sides]))
-    n = len(v_idx)
-    probes = jnp.concatenate([jnp.zeros((1, n)), probe_nm * jnp.eye(n)])  # (n + 1, n) applied torques
     dt = float(env.dt)
     wn_a = _per_action(env, wn)
     params = {"kp": wn_a**2, "kd": 2.0 * _per_action(env, zeta) * wn_a, "lookahead": jnp.asarray(lookahead, jnp.float32)}
@@ -139,13 +136,7 @@ def computed_torque(env, wn=CT_WN, zeta=CT_ZETA, *, lookahead: float = CT_LOOKAH
         a_ref = qdd_des + params["kp"] * (q_des - q) + params["kd"] * (qd_des - qd)
         # The model's prediction: no exo or user command (muscles stay unexcited), torque probes.
         d0 = d.replace(ctrl=jnp.zeros_like(d.ctrl))
-
-        def accel(tau):
-            return mjx.forward(m, d0.replace(qfrc_applied=d0.qfrc_applied.at[v_idx].set(tau))).qacc[v_idx]
-
-        acc = jax.vmap(accel)(probes)  # (n + 1, n)
-        a_mat = ((acc[1:] - acc[0]) / probe_nm).T  # d qacc_i / d tau_j
-        tau = jnp.linalg.solve(a_mat, a_ref - acc[0])
+        tau = driver.computed_torque(m, d0, v_idx, a_ref, probe_nm)
         action = jnp.clip(tau / limit, -1.0, 1.0)
         return jnp.where(jnp.isfinite(action), action, 0.0)
 
@@ -220,7 +211,7 @@ def env_config_for(name: str, config: env_config.EnvConfig) -> env_config.EnvCon
         return dataclasses.replace(config, drive="torque")
     if name == "oracle" or (name in ("pd", "computed-torque") and config.drive == "impedance"):
         if name == "pd":
-            drv = dataclasses.replace(config.driver, feedback="pd")
+            drv = dataclasses.replace(config.driver, feedback=name)
         else:  # computed torque adds no damping of its own: the exo motors stay plain motors
             drv = dataclasses.replace(config.driver, feedback=name, damping="explicit")
         return dataclasses.replace(config, drive="impedance", residual=env_config.ResidualConfig(), driver=drv)
@@ -231,9 +222,9 @@ def make(name: str, env, *, policy_dir: str | Path | None = None) -> Controller:
     """Controller `name` (one of NAMES) for `env` (built from `env_config_for(name, ...)`), with its tuned defaults."""
     if name in ("pd", "computed-torque", "oracle") and env.config.drive == "impedance":
         feedback = env.config.driver.feedback
-        if feedback != ("pd" if name == "pd" else name):
+        if feedback != name:
             raise ValueError(f"controller {name!r} on the impedance drive needs env.driver.feedback = "
-                             f"{'pd' if name == 'pd' else name!r}, the env has {feedback!r} (use env_config_for)")
+                             f"{name!r}, the env has {feedback!r} (use env_config_for)")
         n = env.action_size
         return Controller(name, lambda params, obs, state: jnp.zeros((n,), obs.dtype), {})
     if name == "oracle":

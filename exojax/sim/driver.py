@@ -48,10 +48,11 @@ def joint_gains(config: EnvConfig) -> tuple[np.ndarray, np.ndarray]:
     return np.tile(config.driver.kp, n).astype(np.float64), np.tile(config.driver.kd, n).astype(np.float64)
 
 
-def command(q: Any, v: Any, q_goal: Any, v_goal: Any, offset: Any, tau_ff: Any, kp: Any, kd: Any,
+def command(q: Any, v: Any, setpoint: Any, v_goal: Any, tau_ff: Any, kp: Any, kd: Any,
             config: EnvConfig, xp: Any) -> Any:
-    """The driver's joint torque (N m) before the actuator: the whole law, or without -kd v when implicit."""
-    tau = kp * (q_goal + offset - q) + kd * v_goal + tau_ff
+    """The driver's joint torque (N m) before the actuator, for `setpoint` = q_goal + offset: the
+    whole law, or without -kd v when implicit."""
+    tau = kp * (setpoint - q) + kd * v_goal + tau_ff
     if config.driver.damping == "implicit":
         return tau  # the actuator adds -kd v and clips the sum to its force range
     limit = config.torque_limit
@@ -66,7 +67,7 @@ def driven_model(mj_model: mujoco.MjModel, exo_actuators: np.ndarray, config: En
         return mj_model
     m = copy.deepcopy(mj_model)
     gear = float(config.model.exo_gear)
-    kd = np.tile(config.driver.kd, len(config.actuated_sides))
+    _, kd = joint_gains(config)
     limit = config.torque_limit / gear
     for act, k in zip(exo_actuators, kd):
         # joint torque = gear * (ctrl + b * gear * qdot): b = -kd / gear^2 gives -kd qdot
@@ -75,3 +76,23 @@ def driven_model(mj_model: mujoco.MjModel, exo_actuators: np.ndarray, config: En
         m.actuator_ctrllimited[act] = 0
         m.actuator_forcerange[act] = (-limit, limit)
     return m
+
+
+def computed_torque(mjx_model: Any, d: Any, v_idx: Any, a_ref: Any, probe_nm: float) -> Any:
+    """Torque on the dofs `v_idx` that makes their acceleration `a_ref` in MJX data `d` (its ctrl
+    is what the prediction assumes the other actuators command): qacc(tau) = qacc_0 + A tau on
+    those dofs, exact up to contact and limit switching, with A from one forward per probe of
+    `probe_nm` N m. jit / vmap-able."""
+    import jax
+    import jax.numpy as jnp
+    from mujoco import mjx
+
+    n = len(v_idx)
+    probes = jnp.concatenate([jnp.zeros((1, n)), probe_nm * jnp.eye(n)])  # (n + 1, n) applied torques
+
+    def accel(tau):
+        return mjx.forward(mjx_model, d.replace(qfrc_applied=d.qfrc_applied.at[v_idx].set(tau))).qacc[v_idx]
+
+    acc = jax.vmap(accel)(probes)  # (n + 1, n)
+    a_mat = ((acc[1:] - acc[0]) / probe_nm).T  # d qacc_i / d tau_j
+    return jnp.linalg.solve(a_mat, a_ref - acc[0])

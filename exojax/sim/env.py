@@ -142,8 +142,6 @@ class ExoGaitEnv(Env):
         self._ct_kp = jnp.asarray(wn**2, jnp.float32)
         self._ct_kd = jnp.asarray(2.0 * np.tile(config.driver.ct_zeta, len(self._sides)) * wn, jnp.float32)
         self._v_tracked = jnp.asarray(np.concatenate([m.qvel_joint[s] for s in self._sides]))
-        n = len(self._v_tracked)
-        self._ct_probes = jnp.concatenate([jnp.zeros((1, n)), CT_PROBE_NM * jnp.eye(n)])
         self._foot_aff = 0 if aff == "r" else 1
         self._harness = config.model.pelvis == "harness"
         if self._harness:
@@ -481,23 +479,14 @@ class ExoGaitEnv(Env):
         q_goal = q_goal + offset
         q, v = self._tracked(d.qpos, velocity=False), self._tracked(d.qvel, velocity=True)
         if c.driver.feedback == "pd":
-            tau = driver.command(q, v, q_goal, v_goal, 0.0, tau_ff, self._drv_kp, self._drv_kd, c, jnp)
+            tau = driver.command(q, v, q_goal, v_goal, tau_ff, self._drv_kp, self._drv_kd, c, jnp)
             return tau / self._exo_gear
-        # Computed torque on the simulator's own model: qacc(tau) = qacc_0 + A tau on the tracked
-        # dofs from one forward per probe (see exojax.eval.controllers.computed_torque, which does
-        # the same at the control rate). The oracle's prediction includes the user's torque.
+        # Computed torque on the simulator's own model (as exojax.eval.controllers.computed_torque
+        # at the control rate); the oracle's prediction includes the user's torque.
         qdd_goal = self._tracked_goal_acceleration(spec, phase)
         a_ref = qdd_goal + self._ct_kp * (q_goal - q) + self._ct_kd * (v_goal - v)
         known = ctrl.at[self._exo_act].set(0.0) if c.driver.feedback == "oracle" else jnp.zeros_like(ctrl)
-        d_pred = d.replace(ctrl=known)
-        v_idx = self._v_tracked
-
-        def accel(tau):
-            return mjx.forward(self.mjx_model, d_pred.replace(qfrc_applied=d_pred.qfrc_applied.at[v_idx].set(tau))).qacc[v_idx]
-
-        acc = jax.vmap(accel)(self._ct_probes)
-        a_mat = ((acc[1:] - acc[0]) / CT_PROBE_NM).T
-        tau = jnp.linalg.solve(a_mat, a_ref - acc[0]) + tau_ff
+        tau = driver.computed_torque(self.mjx_model, d.replace(ctrl=known), self._v_tracked, a_ref, CT_PROBE_NM) + tau_ff
         tau = jnp.where(jnp.isfinite(tau), tau, 0.0)
         if c.driver.damping == "explicit":
             tau = jnp.clip(tau, -c.torque_limit, c.torque_limit)

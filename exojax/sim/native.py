@@ -207,7 +207,7 @@ class NativeExoGaitEnv:
                 if c.drive == "impedance":
                     q_goal, v_goal = self._tracked_goal((k * self.n_substeps + i + 1) * self.physics_dt / stride)
                     q, v = self._tracked(d.qpos, velocity=False), self._tracked(d.qvel, velocity=True)
-                    tau = driver.command(q, v, q_goal + offset, v_goal, 0.0, tau_ff, self._drv_kp, self._drv_kd, c, np)
+                    tau = driver.command(q, v, q_goal + offset, v_goal, tau_ff, self._drv_kp, self._drv_kd, c, np)
                     d.ctrl[self._exo_act] = tau / c.model.exo_gear
                 mujoco.mj_step(m, d)
         finite = bool(np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel)))
