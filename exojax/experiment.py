@@ -251,10 +251,12 @@ def action_scales(env_cfg: "EnvConfig") -> tuple[list[float], str]:
     if env_cfg.drive == "torque":
         return [float(env_cfg.torque_limit)] * n, "N m"
     d = env_cfg.driver
-    per = {"offset": math.radians(d.offset_range_deg), "torque": float(d.torque_range)}
+    sides = len(env_cfg.actuated_sides)
+    per = {"offset": [math.radians(x) for x in d.joint_range("offset_range_deg")] * sides,
+           "torque": list(d.joint_range("torque_range")) * sides}
     kinds = d.action.split("+")
     unit = {"offset": "rad", "torque": "N m", "offset+torque": "rad (offsets), N m (torques)"}[d.action]
-    return [per[k] for k in kinds for _ in range(n)], unit
+    return [x for k in kinds for x in per[k]], unit
 
 
 def tracked_joints(env_cfg: "EnvConfig") -> list[str]:

@@ -35,6 +35,8 @@ def test_bad_driver_and_timing_settings_name_the_key():
         DriverConfig(kd=(1.0, 2.0))
     with pytest.raises(ValueError, match="driver.offset_range_deg"):
         DriverConfig(offset_range_deg=0.0)
+    with pytest.raises(ValueError, match="driver.offset_range_deg"):
+        DriverConfig(offset_range_deg=(0.5, 0.5, 50.0))
     with pytest.raises(ValueError, match="driver.torque_range"):
         DriverConfig(torque_range=-5.0)
     with pytest.raises(ValueError, match="driver.action"):
@@ -69,6 +71,14 @@ def test_split_action_maps_to_offsets_and_torques_by_hand():
     scales, unit = action_scales(both)
     assert scales == [np.deg2rad(5.0)] * 3 + [50.0] * 3 and "rad" in unit and "N m" in unit
     assert ExoGaitEnv(both).action_size == 6
+    # Per joint: the ankle left to the driver alone (range 0), both legs tiled hip, knee, ankle.
+    per = _cfg(action="offset", offset_range_deg=(1.0, 2.0, 0.0))
+    off, _ = driver.split_action(a[:3], per, np)
+    np.testing.assert_allclose(off, np.deg2rad([0.5, -2.0, 0.0]))
+    assert action_scales(per)[0] == list(np.deg2rad([1.0, 2.0, 0.0]))
+    two = dataclasses.replace(per, actuated="both")
+    off, _ = driver.split_action(a, two, np)
+    np.testing.assert_allclose(off, np.deg2rad([0.5, -2.0, 0.0, 0.25, -1.0, 0.0]))
 
 
 @pytest.fixture(scope="module")

@@ -33,13 +33,15 @@ def split_action(action: Any, config: EnvConfig, xp: Any) -> tuple[Any, Any]:
     """(setpoint offset rad, feedforward torque N m) per actuated joint from an action in [-1, 1]."""
     d = config.driver
     a = xp.clip(action, -1.0, 1.0)
-    off_scale, tau_scale = float(np.deg2rad(d.offset_range_deg)), float(d.torque_range)
+    n = len(config.actuated_sides)
+    off_scale = np.tile(np.deg2rad(d.joint_range("offset_range_deg")), n)
+    tau_scale = np.tile(d.joint_range("torque_range"), n)
     if d.action == "offset":
         return off_scale * a, xp.zeros_like(a)
     if d.action == "torque":
         return xp.zeros_like(a), tau_scale * a
-    n = a.shape[-1] // 2
-    return off_scale * a[..., :n], tau_scale * a[..., n:]
+    k = a.shape[-1] // 2
+    return off_scale * a[..., :k], tau_scale * a[..., k:]
 
 
 def joint_gains(config: EnvConfig) -> tuple[np.ndarray, np.ndarray]:

@@ -174,7 +174,8 @@ class DriverConfig:
 
     tau = clip(kp (q_goal(t) + offset - q) + kd (v_goal(t) - v) + tau_ff, +-torque limit), with
     q_goal, v_goal the scaled desired pattern at the end of the physics step. The action of a
-    joint maps [-1, 1] to +-offset_range_deg and / or +-torque_range (`action`); with
+    joint maps [-1, 1] to +-offset_range_deg and / or +-torque_range (`action`), one value for
+    every joint or one per joint (hip, knee, ankle; 0 leaves that joint to the driver alone); with
     "offset+torque" the action vector is all offsets, then all torques. `damping = "explicit"`
     evaluates the whole law at the start of each physics step, so the torque limit holds
     exactly. "implicit" moves the -kd v term into the exo actuator's velocity bias, which the
@@ -184,8 +185,8 @@ class DriverConfig:
     """
 
     action: Literal["offset", "torque", "offset+torque"] = "offset"
-    offset_range_deg: float = 0.5
-    torque_range: float = 50.0  # N m
+    offset_range_deg: float | tuple[float, float, float] = 0.5
+    torque_range: float | tuple[float, float, float] = 50.0  # N m
     kp: tuple[float, float, float] = DRIVER_KP
     kd: tuple[float, float, float] = DRIVER_KD
     damping: Literal["implicit", "explicit"] = "explicit"
@@ -209,14 +210,21 @@ class DriverConfig:
             raise ValueError(f"driver.action = {self.action!r}: must be 'offset', 'torque' or 'offset+torque'")
         if self.damping not in ("implicit", "explicit"):
             raise ValueError(f"driver.damping = {self.damping!r}: must be 'implicit' or 'explicit'")
-        if not 0.0 < self.offset_range_deg <= 45.0:
-            raise ValueError(f"driver.offset_range_deg = {self.offset_range_deg}: must lie in (0, 45]")
-        if not (0.0 < self.torque_range and math.isfinite(self.torque_range)):
-            raise ValueError(f"driver.torque_range = {self.torque_range}: must be a positive number of N m")
+        for name, top, unit in (("offset_range_deg", 45.0, "deg"), ("torque_range", math.inf, "N m")):
+            value = getattr(self, name)
+            r = self.joint_range(name)
+            if len(r) != 3 or any(not 0.0 <= x <= top or math.isnan(x) for x in r) or max(r) <= 0.0:
+                raise ValueError(f"driver.{name} = {value!r}: give one value or 3 (hip, knee, ankle) in "
+                                 f"[0, {top:g}] {unit}, at least one above 0")
         for name in ("kp", "kd"):
             g = getattr(self, name)
             if len(g) != 3 or any(not (x >= 0.0 and math.isfinite(x)) for x in g):
                 raise ValueError(f"driver.{name} = {list(g)}: give 3 finite gains >= 0 (hip, knee, ankle)")
+
+    def joint_range(self, name: str) -> tuple[float, ...]:
+        """`offset_range_deg` or `torque_range` per joint (hip, knee, ankle)."""
+        value = getattr(self, name)
+        return tuple(float(x) for x in value) if isinstance(value, tuple) else (float(value),) * 3
 
     @property
     def actions_per_joint(self) -> int:
@@ -294,6 +302,11 @@ class EnvConfig:
     def user_substeps(self) -> int:
         """Physics steps per update of the user's torque."""
         return int(round(self.user.update_dt / self.model.physics_dt))
+
+    def joint_range(self, name: str) -> tuple[float, ...]:
+        """`offset_range_deg` or `torque_range` per joint (hip, knee, ankle)."""
+        value = getattr(self, name)
+        return tuple(float(x) for x in value) if isinstance(value, tuple) else (float(value),) * 3
 
     @property
     def actions_per_joint(self) -> int:
