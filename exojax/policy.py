@@ -64,6 +64,8 @@ class Policy:
         self.action_scale = np.asarray(manifest["action"]["scale"], np.float64)
         self.action_names = list(manifest["action"]["names"])
         self.action_unit = manifest["action"].get("unit", "")
+        # The impedance driver's action curve (absent: linear; see exojax.sim.driver.expo).
+        self.action_expo = float(manifest.get("drive", {}).get("action_expo", 0.0))
         self.observation_layout = manifest.get("observation_layout")  # None in manifests without one
         self.prior = manifest.get("prior")  # None, or the manifest's PD prior (a residual policy)
         if self.prior is not None:
@@ -87,8 +89,15 @@ class Policy:
         return action
 
     def torque(self, obs: Any) -> np.ndarray:
-        """Physical command: action * action scale (N m for the exo policy)."""
-        return self(obs) * self.action_scale
+        """Physical command: action * action scale (N m for the exo policy; through the driver's
+        action curve for an impedance policy)."""
+        return action_curve(self(obs), self.action_expo) * self.action_scale
+
+
+def action_curve(a: Any, e: float) -> Any:
+    """The impedance driver's action curve (1 - e) a + e a^3 on [-1, 1] (`env.driver.action_expo`;
+    numpy or jnp arrays alike)."""
+    return a if e == 0.0 else (1.0 - e) * a + e * a**3
 
 
 def _layout_names(pol: Policy) -> list[str] | None:
@@ -148,6 +157,9 @@ class Ensemble:
         self.members = members
         self.obs_size, self.action_size = members[self.widest].obs_size, first.action_size
         self.action_scale, self.action_names, self.action_unit = first.action_scale, first.action_names, first.action_unit
+        if any(m.action_expo != first.action_expo for m in members):
+            raise ValueError("ensemble members drive with different action curves (manifest drive.action_expo)")
+        self.action_expo = first.action_expo
 
     def __call__(self, obs: Any) -> np.ndarray:
         """Mean of the members' actions (each in [-1, 1], so the mean is too)."""
@@ -157,8 +169,8 @@ class Ensemble:
         return np.mean([m(x if idx is None else x[..., idx]) for m, idx in zip(self.members, self.obs_index)], axis=0)
 
     def torque(self, obs: Any) -> np.ndarray:
-        """Physical command: action * action scale."""
-        return self(obs) * self.action_scale
+        """Physical command: action * action scale (through the driver's action curve)."""
+        return action_curve(self(obs), self.action_expo) * self.action_scale
 
 
 def _read_manifest(folder: Path) -> dict[str, Any]:

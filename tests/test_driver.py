@@ -76,6 +76,12 @@ def test_split_action_maps_to_offsets_and_torques_by_hand():
     off, _ = driver.split_action(a[:3], per, np)
     np.testing.assert_allclose(off, np.deg2rad([0.5, -2.0, 0.0]))
     assert action_scales(per)[0] == list(np.deg2rad([1.0, 2.0, 0.0]))
+    # The expo curve: full range at +-1, slope 1 - e at 0.
+    bent = _cfg(action="offset", offset_range_deg=2.0, action_expo=0.75)
+    off, _ = driver.split_action(np.array([0.5, -1.0, 0.1]), bent, np)
+    np.testing.assert_allclose(off, np.deg2rad(2.0) * np.array([0.25 * 0.5 + 0.75 * 0.125, -1.0, 0.025 + 0.00075]))
+    with pytest.raises(ValueError, match="driver.action_expo"):
+        DriverConfig(action_expo=1.0)
     two = dataclasses.replace(per, actuated="both")
     off, _ = driver.split_action(a, two, np)
     np.testing.assert_allclose(off, np.deg2rad([0.5, -2.0, 0.0, 0.25, -1.0, 0.0]))

@@ -15,7 +15,8 @@ REPO = Path(__file__).resolve().parents[1]
 TINY = REPO / "experiments" / "tiny.toml"
 # Soft gains: tiny runs 5 ms physics steps, where the 1 ms driver gains would not be stable.
 IMPEDANCE = ["--set", "env.drive=impedance", "--set", "env.driver.action=offset+torque",
-             "--set", "env.driver.kp=[2000, 2000, 1000]", "--set", "env.driver.kd=[20, 20, 10]"]
+             "--set", "env.driver.kp=[2000, 2000, 1000]", "--set", "env.driver.kd=[20, 20, 10]",
+             "--set", "env.driver.offset_range_deg=[0.5, 0.5, 0.2]", "--set", "env.driver.action_expo=0.5"]
 
 
 @pytest.fixture(scope="module")
@@ -50,11 +51,14 @@ def test_manifest_describes_the_driver_and_the_loader_reproduces_jax(runs):
     names = manifest["action"]["names"]
     assert names[:3] == ["exo_hip_r.offset", "exo_knee_r.offset", "exo_ankle_r.offset"]
     assert names[3:] == ["exo_hip_r.torque", "exo_knee_r.torque", "exo_ankle_r.torque"]
-    np.testing.assert_allclose(manifest["action"]["scale"], [np.deg2rad(0.5)] * 3 + [50.0] * 3)
+    np.testing.assert_allclose(manifest["action"]["scale"], list(np.deg2rad([0.5, 0.5, 0.2])) + [50.0] * 3)
+    assert drive["action_expo"] == 0.5
     pol = np_policy.load(a / "policy")
     assert pol.action_size == 6
     obs = np.random.default_rng(0).normal(0.0, 1.0, (16, pol.obs_size))
     params, _ = C.policy_params(a / "policy")
     a_jx = np.asarray(jax.vmap(lambda o: C.actor_forward(params, o))(jnp.asarray(obs, jnp.float32)))
     np.testing.assert_allclose(pol(obs), a_jx, atol=2e-5)
-    np.testing.assert_allclose(pol.torque(obs), pol(obs) * np.asarray(manifest["action"]["scale"]), rtol=1e-12)
+    act = pol(obs)
+    np.testing.assert_allclose(pol.torque(obs), (0.5 * act + 0.5 * act**3) * np.asarray(manifest["action"]["scale"]),
+                               rtol=1e-12)

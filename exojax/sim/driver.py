@@ -26,13 +26,14 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from exojax.policy import action_curve
 from exojax.sim.env_config import EnvConfig
 
 
 def split_action(action: Any, config: EnvConfig, xp: Any) -> tuple[Any, Any]:
     """(setpoint offset rad, feedforward torque N m) per actuated joint from an action in [-1, 1]."""
     d = config.driver
-    a = xp.clip(action, -1.0, 1.0)
+    a = action_curve(xp.clip(action, -1.0, 1.0), d.action_expo)
     n = len(config.actuated_sides)
     off_scale = np.tile(np.deg2rad(d.joint_range("offset_range_deg")), n)
     tau_scale = np.tile(d.joint_range("torque_range"), n)
