@@ -65,6 +65,9 @@ class TrainConfig:
     # default.toml's run (3 checkpoints, Stage 1 / 2): the target actor tracked better on
     # hip and knee at every checkpoint, e.g. Stage 1 hip 0.54 vs 0.72 deg at the end.
     export_actor: Literal["online", "target"] = "online"
+    # Also write every metrics.csv row as TensorBoard scalars in RUN/tensorboard/ (needs the
+    # optional tensorboardX: pip install 'exojax[tensorboard]'); metrics.csv stays the record.
+    tensorboard: bool = False
 
     def __post_init__(self) -> None:
         if self.export_actor not in ("online", "target"):

@@ -1,6 +1,6 @@
 """PNG figures of an evaluation (matplotlib, Agg backend), in the spirit of the paper's Figs 6-13.
 
-- `training_reward`: mean episode return per chunk over training (from DIR/metrics.csv).
+- `training_reward`: mean episode return and MAE per joint per chunk over training (DIR/metrics.csv).
 - `tracking`: desired vs tracked angle over the gait cycle, one row per pattern (speed
   class), one column per joint, a few desired scales (Figs 7, 11).
 - `boxplots`: per-episode MAE per joint grouped by speed class, baseline subject, desired
@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import csv
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -27,8 +28,24 @@ def _plt():
     return plt
 
 
+def _mae_columns(columns: list[str]) -> dict[str, list[tuple[str, str]]]:
+    """joint -> [(label, column)] of every `[<prefix>_]mae_<joint>_deg` column: the training MAE
+    (no prefix) first, then any other source (e.g. validation columns), whatever their prefix."""
+    out: dict[str, list[tuple[str, str]]] = {}
+    for c in columns:
+        m = re.fullmatch(r"(?:(.+)_)?mae_(.+)_deg", c)
+        if m:
+            out.setdefault(m.group(2), []).append((m.group(1) or "training", c))
+    return {j: sorted(v, key=lambda lc: lc[0] != "training") for j, v in out.items()}
+
+
 def training_reward(metrics_csv: Path, out: Path) -> Path | None:
-    """Plot episode return vs episodes from a run's metrics.csv; None if absent or empty."""
+    """Episode return and MAE per joint vs episodes from a run's metrics.csv; None if absent or empty.
+
+    Top: mean episode return per chunk. Bottom: the episode-mean tracking error of every
+    `mae_<joint>_deg` column (solid), and of any `<source>_mae_<joint>_deg` column (dashed, same
+    colour per joint), in degrees; chunks in which no episode finished are gaps.
+    """
     if not metrics_csv.is_file():
         return None
     with metrics_csv.open() as fh:
@@ -49,13 +66,29 @@ def training_reward(metrics_csv: Path, out: Path) -> Path | None:
     ok = np.isfinite(x) & np.isfinite(y)
     if not ok.any():
         return None
+    maes = _mae_columns(list(rows[0]))
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(6, 3.5))
+    fig, axes = plt.subplots(2 if maes else 1, 1, figsize=(6, 6 if maes else 3.5), sharex=True, squeeze=False)
+    ax = axes[0, 0]
     ax.plot(x[ok], y[ok], lw=1.2)
-    ax.set_xlabel("episodes" if x_key.startswith("episodes") else "env steps")
     ax.set_ylabel("mean episode return")
     ax.set_title("Reward per episode during training")
     ax.grid(alpha=0.3)
+    if maes:
+        ax = axes[1, 0]
+        colors = plt.cm.tab10(np.arange(len(maes)) % 10)
+        for color, (joint, series) in zip(colors, maes.items()):
+            for label, col in series:
+                v = np.asarray([num(r[col]) for r in rows])
+                fin = np.isfinite(x) & np.isfinite(v)
+                name = joint if label == "training" else f"{joint} ({label})"
+                ax.plot(x[fin], v[fin], "-" if label == "training" else "--", color=color, lw=1.1,
+                        label=name)
+        ax.set_ylabel("MAE per episode, deg")
+        ax.set_title("Tracking error per joint during training")
+        ax.legend(fontsize=7, ncol=3)
+        ax.grid(alpha=0.3)
+    axes[-1, 0].set_xlabel("episodes" if x_key.startswith("episodes") else "env steps")
     fig.tight_layout()
     fig.savefig(out, dpi=120)
     plt.close(fig)

@@ -4,7 +4,7 @@ Members share every structural setting (network widths, num_envs, batch, env, ..
 its own seed and its own values of the scalars in `ddpg.SWEEPABLE` (carried as arrays in
 the train state, so the chunk is one `pmap(vmap(chunk))`). Member k is a full run folder
 `DIR/members/<k>/` (config.toml with its seed and values, metrics.csv, checkpoints/,
-policy/), so `exojax evaluate` / `export` work on it; the sweep then evaluates each member
+policy/, tensorboard/ with train.tensorboard = true), so `exojax evaluate` / `export` work on it; the sweep then evaluates each member
 and writes `DIR/summary.csv` + `summary.md` (per grid point and joint: mean and SD across
 seeds of the MAE in degrees) and `DIR/members.csv` (one row per member). With `--ensemble`
 the members are also combined into `DIR/ensemble/` (`exojax ensemble`: the mean of their
@@ -211,6 +211,9 @@ def run(args: argparse.Namespace) -> int:
     from exojax.pipeline import runs
 
     cfg = load_experiment(args.config, list(args.set)).replace(exojax_version=__version__)
+    from exojax.pipeline import tensorboard as tb
+
+    tb.require(cfg.train.tensorboard)  # every member gets its own members/<k>/tensorboard/
     seeds = parse_seeds(args.seeds)
     grid = parse_grid(args.grid, cfg.agent)
     stages = export_cli.parse_stages(args.stages)
@@ -243,6 +246,7 @@ def _run_sweep(out: Path, cfg: Any, seeds: list[int], grid: list[tuple[str, list
     from exojax.experiment import make_env, save_resolved, tracked_joints
     from exojax.pipeline import metrics as mlib
     from exojax.pipeline import policy_io, runs
+    from exojax.pipeline import tensorboard as tb
     from exojax.pipeline.export import load_evaluate_run
     from exojax.pipeline.trainer import Progress, RunLog, compile_chunk, plan
 
@@ -283,6 +287,7 @@ def _run_sweep(out: Path, cfg: Any, seeds: list[int], grid: list[tuple[str, list
     prog = Progress(progress or cfg.train.progress, total_steps * len(members), 0, log)
     done, train_s, k_chunk = 0, 0.0, 0
     histories: list[list[dict[str, Any]]] = [[] for _ in members]
+    boards = [tb.MetricsBoard(d) for d in dirs] if cfg.train.tensorboard else []
     while done < total_iters:
         t1 = time.perf_counter()
         state, m = fn(state)
@@ -297,6 +302,8 @@ def _run_sweep(out: Path, cfg: Any, seeds: list[int], grid: list[tuple[str, list
                                  wall_s=dt, elapsed_s=train_s, compile_s=compile_s if k_chunk == 1 else None)
             histories[i].append(row)
             runs.append_csv(d / runs.METRICS, row, columns)
+            if boards:
+                boards[i].write(row)
         ret = float(np.nanmean(host["episode/return"])) if np.isfinite(host["episode/return"]).any() else math.nan
         rate = n * cfg.agent.num_envs * len(members) / dt
         eta = train_s / k_chunk * ((total_iters - done) // n)
@@ -304,6 +311,8 @@ def _run_sweep(out: Path, cfg: Any, seeds: list[int], grid: list[tuple[str, list
                 f"mean return {ret:9.2f}  {rate:,.0f} env steps/s (all members)  ETA {mlib.fmt_duration(eta)}")
         prog.update(n * cfg.agent.num_envs * len(members), line, f"{rate:,.0f} steps/s")
     prog.close()
+    for board in boards:
+        board.close()
     log(f"trained {len(members)} x {total_steps:,d} env steps in {train_s:.1f} s "
         f"({len(members) * total_steps / max(train_s, 1e-9):,.0f} env steps/s) + compile {init_s + compile_s:.1f} s")
 

@@ -63,6 +63,7 @@ def run(args: argparse.Namespace) -> int:
     from exojax import __version__
     from exojax.experiment import load_experiment
     from exojax.pipeline import runs
+    from exojax.pipeline import tensorboard as tb
     from exojax.pipeline.trainer import check_devices, enable_compile_cache, run_session
 
     if args.stop_after is not None and args.stop_after < 1:
@@ -74,6 +75,7 @@ def run(args: argparse.Namespace) -> int:
         run_dir = args.resume
         cfg = runs.read_config(run_dir)
         runs.check_version(cfg, run_dir / runs.CONFIG, __version__)
+        tb.require(cfg.train.tensorboard, f"train.tensorboard in {run_dir / runs.CONFIG}")
         resume, require = True, True
     else:
         cfg = load_experiment(args.config, list(args.set)).replace(exojax_version=__version__)
@@ -83,6 +85,7 @@ def run(args: argparse.Namespace) -> int:
             except ValueError as err:
                 # Name the option the user typed (not a `seed = N` key of the file or of --set).
                 raise ValueError(str(err).replace(f"seed = {args.seed}", f"--seed {args.seed}", 1)) from None
+        tb.require(cfg.train.tensorboard)  # before any folder is made
         check_devices(cfg)
         run_dir, resume = runs.claim_run_dir(cfg, args.out)
         require = False

@@ -26,6 +26,7 @@ from exojax.experiment import ExperimentConfig, make_env, save_resolved, tracked
 from exojax.pipeline import metrics as mlib
 from exojax.pipeline import policy_io
 from exojax.pipeline import runs
+from exojax.pipeline import tensorboard as tb
 
 
 class _CurrentStderr:
@@ -156,8 +157,9 @@ def run_session(run_dir: Path, cfg: ExperimentConfig, *, resume: bool, require_c
     resume: continue from the newest checkpoint if there is one (require_checkpoint: refuse
     when there is none). stop_after: end this session after that many chunks (checkpointed;
     continue with resume). Writes config.toml, run.json, metrics.csv, train.log,
-    checkpoints/ and, when training is complete, policy/.
+    checkpoints/ and, when training is complete, policy/ (and tensorboard/ with train.tensorboard).
     """
+    tb.require(cfg.train.tensorboard)  # before anything is written or compiled
     import jax
     import numpy as np
 
@@ -216,6 +218,7 @@ def run_session(run_dir: Path, cfg: ExperimentConfig, *, resume: bool, require_c
         rows = [dict(r) for r in meta.get("metrics", [])]
         log(f"resumed from checkpoint {ckdir / str(step)} (env step {rows[-1]['env_steps'] if rows else 0:,d})")
     runs.write_csv(run_dir / runs.METRICS, rows, columns)  # drops rows after the checkpoint
+    board = tb.MetricsBoard(run_dir, rows) if cfg.train.tensorboard else None
     done_iters = int(np.asarray(jax.device_get(state.iteration)).reshape(-1)[0])
     elapsed_before = float(rows[-1]["elapsed_s"]) if rows else 0.0
 
@@ -246,6 +249,8 @@ def run_session(run_dir: Path, cfg: ExperimentConfig, *, resume: bool, require_c
             first_row = False
             rows.append(row)
             runs.append_csv(run_dir / runs.METRICS, row, columns)
+            if board is not None:
+                board.write(row)
             eta = train_s / chunks_run * ((total_iters - done_iters) // n)
             prog.update(n * cfg.agent.num_envs, mlib.progress_line(row, joints, total_steps, eta),
                         f"{row['env_steps_per_s']:,.0f} steps/s return {row['episode_return']:.1f}")
@@ -255,12 +260,16 @@ def run_session(run_dir: Path, cfg: ExperimentConfig, *, resume: bool, require_c
                           save_buffer=cfg.train.save_buffer)
     except KeyboardInterrupt:
         prog.close()
+        if board is not None:
+            board.close()
         latest = ddpg.latest_step(ckdir)
         log(f"interrupted at env step {done_iters * cfg.agent.num_envs:,d}; newest checkpoint: "
             f"{'none' if latest is None else ckdir / str(latest)}; continue with `exojax train --resume {run_dir}`")
         _finish(run_dir, info, "interrupted", compile_s, init_s, train_s)
         raise
     prog.close()
+    if board is not None:
+        board.close()
     complete = done_iters >= total_iters
     rate = chunks_run * n * cfg.agent.num_envs / train_s if train_s > 0 else math.nan
     if chunks_run:
