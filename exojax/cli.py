@@ -19,6 +19,7 @@ COMMANDS: dict[str, str] = {
     "model": "exojax.sim.cli",
     "bench": "exojax.bench.cli",
     "evaluate": "exojax.eval.cli",
+    "render": "exojax.eval.render",
     "train": "exojax.pipeline.train",
     "export": "exojax.pipeline.export",
     "sweep": "exojax.pipeline.sweep",

@@ -17,7 +17,8 @@ Per episode (all degrees / N m / J, joints in the env's tracked order):
   control-rate estimate for the user's PD torque, which varies over the substeps);
   `exo_share` = sum |exo torque| / (sum |exo| + sum |user|) over the affected leg;
 - trajectories (length + 1 points from the reset, NaN after the end): angle, goal (deg)
-  and exo torque (N m) of the tracked joints.
+  and exo torque (N m) of the tracked joints; with `record_qpos`, the whole `qpos` too (to
+  draw the model, `exojax.eval.render`).
 """
 
 from __future__ import annotations
@@ -45,6 +46,7 @@ class RolloutResult:
     goal_deg: np.ndarray  # (E, T + 1, J) desired angles
     exo_torque: np.ndarray  # (E, T, J) N m
     joint_names: tuple[str, ...]
+    qpos: np.ndarray | None = None  # (E, T + 1, nq) with record_qpos, NaN after the episode's end
 
     def episode_rows(self, rows: list[dict]) -> list[dict]:
         """Protocol rows (spec columns) extended with this rollout's per-episode metrics."""
@@ -81,8 +83,9 @@ def tracked_names(env) -> tuple[str, ...]:
     return tuple(names)
 
 
-def make_episode_fn(env, controller_fn, length: int):
-    """f(params, spec, key) -> per-episode sums and per-step trajectories of one episode."""
+def make_episode_fn(env, controller_fn, length: int, *, record_qpos: bool = False):
+    """f(params, spec, key) -> per-episode sums and per-step trajectories of one episode
+    (with `record_qpos`, the model's qpos at every step as a fifth output)."""
     sides = env.config.actuated_sides
     i_ang = jnp.asarray(feature_indices(env.observation_layout, sides, "angle"))
     i_goal = jnp.asarray(feature_indices(env.observation_layout, sides, "goal"))
@@ -122,15 +125,19 @@ def make_episode_fn(env, controller_fn, length: int):
             }
             nan = jnp.where(alive, 0.0, jnp.nan)
             out = (jnp.rad2deg(s1.obs[i_ang]) + nan, jnp.rad2deg(s1.obs[i_goal]) + nan, exo + nan)
+            if record_qpos:
+                out += (s1.pipeline_state.qpos + nan,)
             # Freeze a finished episode: later steps neither count nor move it.
             s_next = jax.tree_util.tree_map(lambda a, b: jnp.where(alive, a, b), s1, s)
             alive_next = alive & (s1.done == 0)
             return (s_next, alive_next, acc), out
 
-        (_, _, acc), (ang, goal, exo) = jax.lax.scan(body, (s0, jnp.asarray(True), acc0), None, length=length)
-        ang = jnp.concatenate([jnp.rad2deg(s0.obs[i_ang])[None], ang])
-        goal = jnp.concatenate([jnp.rad2deg(s0.obs[i_goal])[None], goal])
-        return acc, ang, goal, exo
+        (_, _, acc), traj = jax.lax.scan(body, (s0, jnp.asarray(True), acc0), None, length=length)
+        ang = jnp.concatenate([jnp.rad2deg(s0.obs[i_ang])[None], traj[0]])
+        goal = jnp.concatenate([jnp.rad2deg(s0.obs[i_goal])[None], traj[1]])
+        if record_qpos:
+            return acc, ang, goal, traj[2], jnp.concatenate([s0.pipeline_state.qpos[None], traj[3]])
+        return acc, ang, goal, traj[2]
 
     return episode
 
@@ -161,15 +168,15 @@ def _summarise(acc: dict[str, np.ndarray], joints: tuple[str, ...]) -> dict[str,
 def run_specs(env, controller: Controller, specs: EpisodeSpec, *, seed: int, batch_size: int = 200,
               params_per_episode: bool = False, devices: list | None = None,
               length: int | None = None, params: Any = None,
-              key_index: np.ndarray | None = None,
+              key_index: np.ndarray | None = None, record_qpos: bool = False,
               progress: Callable[[int, int], None] | None = None) -> RolloutResult:
     """Roll out every episode of `specs` (batched EpisodeSpec, numpy leaves) with `controller`.
 
     `params` replaces the controller's own params; with `params_per_episode` they carry a
     leading episode axis (a gain search), otherwise all episodes share them. `key_index`:
     episode e resets with key fold_in(PRNGKey(seed), key_index[e]) (default e), so repeats of
-    one episode under several controllers can start from the same state. `progress(done, n)`
-    is called after every batch.
+    one episode under several controllers can start from the same state. `record_qpos`: keep
+    every step's qpos (`RolloutResult.qpos`). `progress(done, n)` is called after every batch.
     """
     n = int(np.shape(specs.desired_index)[0])
     if n == 0:
@@ -181,7 +188,7 @@ def run_specs(env, controller: Controller, specs: EpisodeSpec, *, seed: int, bat
     per_dev = -(-min(batch_size, n) // n_dev)
     batch = per_dev * n_dev
     joints = tracked_names(env)
-    episode = make_episode_fn(env, controller.fn, length)
+    episode = make_episode_fn(env, controller.fn, length, record_qpos=record_qpos)
     p_axis = 0 if params_per_episode else None
     fn = jax.pmap(jax.vmap(episode, in_axes=(p_axis, 0, 0)), in_axes=(p_axis, 0, 0), devices=devices)
     key_index = np.arange(n) if key_index is None else np.asarray(key_index)
@@ -199,10 +206,10 @@ def run_specs(env, controller: Controller, specs: EpisodeSpec, *, seed: int, bat
         chunks.append(jax.tree_util.tree_map(lambda x: x[:take], out))
         if progress is not None:
             progress(start + take, n)
-    acc, ang, goal, exo = jax.tree_util.tree_map(lambda *xs: np.concatenate(xs), *chunks)
+    acc, ang, goal, exo, *qpos = jax.tree_util.tree_map(lambda *xs: np.concatenate(xs), *chunks)
     acc = {k: np.asarray(v, np.float64) for k, v in acc.items()}
     return RolloutResult(metrics=_summarise(acc, joints), angle_deg=ang, goal_deg=goal, exo_torque=exo,
-                         joint_names=joints)
+                         joint_names=joints, qpos=qpos[0] if qpos else None)
 
 
 def run_protocol(env, protocol: Protocol, controller: Controller, *, seed: int, batch_size: int = 200,

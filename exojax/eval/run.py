@@ -370,17 +370,23 @@ def _prepare_output(out_dir: Path, settings: dict[str, Any], rows: list[dict] | 
     (out_dir / SETTINGS).write_text(json.dumps({**settings, "stage2_assignment": rows}, indent=2) + "\n")
 
 
+def stage_env(env_config, model, pats, baseline, controller: str, *, policy_dir=None):
+    """(env, controller) of one stage in MJX, as `evaluate` runs it: an ExoGaitEnv on the stage's
+    patterns (env_config from `controllers.env_config_for(controller, ...)`) and `controllers.make`."""
+    from exojax.eval import controllers as C
+    from exojax.sim.env import ExoGaitEnv
+
+    env = ExoGaitEnv(env_config, model=model, desired=pats, baseline=baseline)
+    return env, C.make(controller, env, policy_dir=policy_dir)
+
+
 def _rollout(engine: str, env_config, model, pats, baseline, prot, controller: str, *, policy_dir, seed: int,
              batch_size: int, progress: Callable[[int, int], None]):
     """Build the env of one stage and run its protocol (the compile and the rollouts)."""
-    from exojax.eval import controllers as C
-
     if engine == "mjx":
         from exojax.eval.rollout import run_protocol
-        from exojax.sim.env import ExoGaitEnv
 
-        env = ExoGaitEnv(env_config, model=model, desired=pats, baseline=baseline)
-        ctrl = C.make(controller, env, policy_dir=policy_dir)
+        env, ctrl = stage_env(env_config, model, pats, baseline, controller, policy_dir=policy_dir)
         return run_protocol(env, prot, ctrl, seed=seed, batch_size=batch_size, progress=progress)
     from exojax.eval import native_rollout as N
     from exojax.sim.native import NativeExoGaitEnv
