@@ -75,3 +75,22 @@ def test_train_takes_the_interrupted_path_on_sigterm(tmp_path: Path, monkeypatch
     before = signal.getsignal(signal.SIGTERM)
     assert cli.main(["train", "--config", str(TINY), "--out", str(tmp_path / "run")]) == 130
     assert signal.getsignal(signal.SIGTERM) is before
+
+
+def test_render_refuses_bad_output_before_loading_anything(tmp_path: Path, monkeypatch, capsys):
+    from matplotlib import animation
+
+    run = tmp_path / "no-run"  # never read: the output is checked first
+    assert cli.main(["render", str(run), "--out", str(tmp_path / "gait.avi")]) == 2
+    assert "the suffix must be one of .mp4, .gif, .png" in capsys.readouterr().err
+    monkeypatch.setattr(animation.FFMpegWriter, "isAvailable", classmethod(lambda cls: False))
+    assert cli.main(["render", str(run), "--out", str(tmp_path / "gait.mp4")]) == 2
+    err = capsys.readouterr().err
+    assert f"--out {tmp_path / 'gait.mp4'}: an .mp4 needs ffmpeg, which was not found" in err and ".gif" in err
+    mine = tmp_path / "strip.png"
+    mine.write_bytes(b"mine")
+    assert cli.main(["render", str(run), "--out", str(mine)]) == 2
+    assert "exists: pass --force to replace it" in capsys.readouterr().err and mine.read_bytes() == b"mine"
+    assert cli.main(["render", str(run), "--out", str(tmp_path / "x.png")]) == 2
+    assert f"{run / 'config.toml'} does not exist" in capsys.readouterr().err
+    assert not (tmp_path / "x.png").exists() and not (tmp_path / "gait.mp4").exists()

@@ -46,10 +46,23 @@ def full_run(root: Path) -> Path:
     return out
 
 
+def _has_tensorboardx() -> bool:
+    try:
+        import tensorboardX  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+TENSORBOARD = _has_tensorboardx()
+
+
 @pytest.fixture(scope="module")
 def resumed_run(root: Path, full_run: Path) -> dict:
     out = root / "interrupted"
-    assert _train("--config", str(TINY), "--out", str(out), "--stop-after", "2") == 0
+    # With TensorBoard on (it changes nothing in the training: the resume test below still holds bitwise).
+    tb = ["--set", "train.tensorboard=true"] if TENSORBOARD else []
+    assert _train("--config", str(TINY), "--out", str(out), "--stop-after", "2", *tb) == 0
     ck = out / runs.CHECKPOINTS
     steps_before = sorted(int(p.name) for p in ck.iterdir() if p.name.isdigit())
     rows_before = runs.read_csv(out / runs.METRICS)
@@ -124,6 +137,27 @@ def test_resume_equals_uninterrupted_bitwise(full_run: Path, resumed_run: dict):
     info = runs.read_run_json(out)
     assert [s["resumed"] for s in info["sessions"]] == [False, True] and info["status"] == "complete"
     assert "resumed from checkpoint" in (out / runs.LOG).read_text()
+
+
+@pytest.mark.skipif(not TENSORBOARD, reason="tensorboardX is not installed (pip install 'exojax[tensorboard]')")
+def test_tensorboard_events_equal_metrics_after_a_crash_and_resume(resumed_run: dict):
+    from exojax.pipeline import tensorboard as tb
+
+    out = resumed_run["dir"]
+    assert runs.read_config(out).train.tensorboard
+    rows = runs.read_csv(out / runs.METRICS)
+    events = tb.read_scalars(out / tb.FOLDER)
+    steps = [int(r["env_steps"]) for r in rows]
+    assert steps == [200, 400, 600, 800]
+    # Chunk 2 was logged before the crash and again after the resume: the events hold it once.
+    for tag in ("critic_loss", "actor_loss", "episode_return", "mae_hip_deg", "mae_knee_deg", "mae_ankle_deg",
+                "env_steps_per_s", "updates", "utd"):
+        want = [(int(r["env_steps"]), float(np.float32(float(r[tag])))) for r in rows
+                if r[tag] != "" and math.isfinite(float(r[tag]))]
+        assert want and events[tag] == want, tag
+    numeric = {k for r in rows for k, v in r.items() if k != "env_steps" and v != "" and math.isfinite(float(v))}
+    assert set(events) == numeric  # every column a row has, none made up
+    assert [step for step, _ in events["compile_s"]] == [200, 400]  # the first row of each session
 
 
 def test_refuses_to_overwrite(full_run: Path, root: Path, capsys):
@@ -243,8 +277,9 @@ def test_sweep_rejects_structural_grid_keys(capsys):
 @pytest.mark.slow
 def test_sweep_members_and_summary(root: Path):
     out = root / "sweep"
+    tb = ["--set", "train.tensorboard=true"] if TENSORBOARD else []
     assert cli.main(["sweep", "--config", str(TINY), "--seeds", "0-1", "--grid", "agent.actor_lr=1e-3,3e-4",
-                     "--out", str(out), "--progress", "lines", "--ensemble"]) == 0
+                     "--out", str(out), "--progress", "lines", "--ensemble", *tb]) == 0
     meta = runs.read_run_json(out)
     assert meta["status"] == "complete" and len(meta["members"]) == 4
     for k, m in enumerate(meta["members"]):
@@ -254,6 +289,12 @@ def test_sweep_members_and_summary(root: Path):
         rows = runs.read_csv(d / runs.METRICS)
         assert [int(r["env_steps"]) for r in rows] == [200, 400, 600, 800]
         assert np_policy.load(d / "policy").action_names == ["exo_hip_r", "exo_knee_r", "exo_ankle_r"]
+        if TENSORBOARD:  # each member's own event files, equal to its metrics.csv
+            from exojax.pipeline import tensorboard as tbm
+
+            events = tbm.read_scalars(d / tbm.FOLDER)
+            assert events["critic_loss"] == [(int(r["env_steps"]), float(np.float32(float(r["critic_loss"]))))
+                                             for r in rows]
     summary = runs.read_csv(out / "summary.csv")
     train_rows = [r for r in summary if r["source"] == "train"]
     assert len(train_rows) == 2 * 3 and all(r["seeds"] in ("1", "2") for r in train_rows)
@@ -265,3 +306,86 @@ def test_sweep_members_and_summary(root: Path):
     ens_rows = [r for r in summary if r["source"] == "ensemble_stage1"]
     assert [r["joint"] for r in ens_rows] == ["hip", "knee", "ankle"] and all(r["seeds"] == "4" for r in ens_rows)
     assert (out / "ensemble" / "eval" / "policy" / "stage1_overall.csv").is_file()
+
+
+# --- exojax render on the trained tiny run ------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def cycle(full_run: Path):
+    from exojax.eval import render
+
+    return render.tracked_cycle(full_run, stage=1, scale=1.0)
+
+
+def _segment_angles_deg(points: np.ndarray) -> np.ndarray:
+    """(T, 5, 2) hip, knee, ankle, heel, toe (x forward, z up) -> (T, 3) hip / knee / ankle flexion, deg
+    (fixed pelvis: the hip angle is the thigh's from straight down)."""
+    phi = lambda v: np.degrees(np.arctan2(v[..., 0], -v[..., 1]))  # noqa: E731  from straight down, forward +
+    thigh, shank = phi(points[:, 1] - points[:, 0]), phi(points[:, 2] - points[:, 1])
+    foot = phi(points[:, 4] - points[:, 3])  # heel -> toe: horizontal forward (90 deg) at a neutral ankle
+    return np.stack([thigh, thigh - shank, foot - 90.0 - shank], axis=1)
+
+
+def test_render_cycle_is_one_protocol_episode_and_its_skeletons_are_the_angles(cycle, full_run: Path):
+    from exojax.eval import render
+
+    cfg = runs.read_config(full_run)
+    e = cycle.episode
+    assert (e["pattern"], e["scale"], e["repetition"]) == ("very_slow_mean", 1.0, 0) and e["failure"] == 0
+    assert e["episode_index"] == 1  # tiny.toml's protocol: scales 0.8, 1.0 x 1 repetition per pattern
+    n = len(cycle.qpos)
+    assert n == int(e["length"]) + 1 == round(1.4069 / 0.01) + 1  # one gait cycle of very_slow_mean, from the reset
+    err = np.abs(cycle.angle_deg - cycle.goal_deg)[1:]  # the per-step errors the episode's MAE averages
+    for k, j in enumerate(("hip", "knee", "ankle")):
+        assert e[f"mae_{j}_deg"] == pytest.approx(err[:, k].mean(), abs=1e-3)
+    side = cfg.env.affected_side
+    actual = render.skeleton(cycle.model, cycle.qpos)[side]
+    ghost = render.skeleton(cycle.model, cycle.ghost_qpos)[side]
+    np.testing.assert_allclose(_segment_angles_deg(actual), cycle.angle_deg, atol=2e-3)
+    np.testing.assert_allclose(_segment_angles_deg(ghost), cycle.goal_deg, atol=2e-3)  # the ghost is the goal
+    assert np.abs(cycle.angle_deg - cycle.goal_deg).max() > 0.1  # so the two poses are told apart
+
+
+def test_render_writes_gif_and_mujoco_frames_or_says_why_not(cycle, tmp_path: Path, capsys, monkeypatch):
+    from PIL import Image
+
+    from exojax.eval import render
+
+    info = render.write(cycle, tmp_path / "gait.gif", renderer="stick")
+    assert "render: matplotlib stick figure" in capsys.readouterr().err
+    with Image.open(tmp_path / "gait.gif") as im:
+        assert im.size == render.SIZE and im.n_frames == info["frames"] == len(render.video_steps(len(cycle.qpos)))
+        assert im.info["duration"] == 1000 // render.FPS
+    steps = np.array([0, len(cycle.qpos) // 2])
+    frames, how = render.mujoco_frames(cycle, steps)
+    if frames is not None:  # an OpenGL context (EGL / OSMesa) works here: MuJoCo's own pictures
+        assert frames.shape == (2, render.SIZE[1], render.SIZE[0], 3) and frames.dtype == np.uint8
+        r, g, b = (frames[..., i].astype(int) for i in range(3))
+        assert ((g > r + 40) & (g > b + 40)).sum() > 500  # the green ghost leg is drawn
+    # Without a working context the command falls back to the stick figure and says why.
+    monkeypatch.setenv("MUJOCO_GL", "no-such-gl")
+    none, why = render.mujoco_frames(cycle, steps)
+    assert none is None and "no-such-gl" in why
+    render.write(cycle, tmp_path / "strip.png", renderer="auto", frames=3)
+    err = capsys.readouterr().err
+    assert "render: matplotlib stick figure (mujoco.Renderer: no-such-gl" in err
+    with pytest.raises(ValueError, match="--renderer mujoco: no OpenGL context"):
+        render.write(cycle, tmp_path / "strip2.png", renderer="mujoco", frames=3)
+    if frames is None:
+        pytest.skip(f"no OpenGL context for mujoco.Renderer here ({how}): its frames were not checked")
+
+
+def test_render_cli_writes_a_strip_and_refuses_to_overwrite(full_run: Path, tmp_path: Path, capsys):
+    from PIL import Image
+
+    out = tmp_path / "strip.png"
+    out.write_bytes(b"mine")
+    args = ["render", str(full_run), "--out", str(out), "--frames", "5", "--scale", "1"]
+    assert cli.main(args) == 2
+    assert "exists: pass --force" in capsys.readouterr().err and out.read_bytes() == b"mine"
+    assert cli.main([*args, "--force"]) == 0
+    cap = capsys.readouterr()
+    assert "render: " in cap.err and ("mujoco.Renderer (MUJOCO_GL=" in cap.err or "stick figure" in cap.err)
+    assert f"wrote {out} (5 frames): Stage 1 episode 1 (very_slow_mean x1" in cap.out and "MAE hip / knee / ankle" in cap.out
+    with Image.open(out) as im:
+        assert im.size[0] == round(2.2 * 5 * 110)  # five panels

@@ -27,15 +27,17 @@ INSTALL = f"pip install 'exojax[tensorboard]' (or pip install {PIN})"
 _EVENTS = "events.out.tfevents."
 
 
-def require(enabled: bool, where: str = "train.tensorboard") -> None:
-    """Raise ValueError naming `where` and the install command when `enabled` and tensorboardX is missing."""
+def require(enabled: bool, source: str | Path | None = None) -> None:
+    """ValueError naming train.tensorboard (of the config file `source`, if given) and the install
+    command when `enabled` and tensorboardX is missing."""
     if not enabled:
         return
     try:
         import tensorboardX  # noqa: F401
     except ImportError:
-        raise ValueError(f"{where} = true needs the optional package tensorboardX, which is not installed: "
-                         f"{INSTALL}; or set {where} = false") from None
+        where = f" in {source}" if source is not None else ""
+        raise ValueError(f"train.tensorboard = true{where} needs the optional package tensorboardX, which is not "
+                         f"installed: {INSTALL}; or set train.tensorboard = false") from None
 
 
 def scalars(row: Mapping[str, Any]) -> dict[str, float]:

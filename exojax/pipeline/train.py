@@ -75,7 +75,7 @@ def run(args: argparse.Namespace) -> int:
         run_dir = args.resume
         cfg = runs.read_config(run_dir)
         runs.check_version(cfg, run_dir / runs.CONFIG, __version__)
-        tb.require(cfg.train.tensorboard, f"train.tensorboard in {run_dir / runs.CONFIG}")
+        tb.require(cfg.train.tensorboard, run_dir / runs.CONFIG)
         resume, require = True, True
     else:
         cfg = load_experiment(args.config, list(args.set)).replace(exojax_version=__version__)
