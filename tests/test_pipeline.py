@@ -1,9 +1,10 @@
-"""`exojax train / export / sweep` end to end on experiments/tiny.toml (the real exo env, light model).
+"""`exojax train / export / sweep / render` end to end on experiments/tiny.toml (the real exo env, light model).
 
 MJX compiles dominate (tens of seconds each), so the module trains the tiny run twice and
 shares both folders: one uninterrupted run, one stopped after 2 of 4 chunks, "crashed"
 (its newest checkpoint deleted, as if the process died before writing it) and resumed.
-The rest (refusals, export, numpy policy) reuse these folders.
+The rest (refusals, export, numpy policy, TensorBoard events of the resumed run, which trains with
+train.tensorboard on, and the rendered gait cycle) reuse these folders.
 """
 
 from __future__ import annotations
@@ -356,6 +357,11 @@ def test_render_writes_gif_and_mujoco_frames_or_says_why_not(cycle, tmp_path: Pa
     with Image.open(tmp_path / "gait.gif") as im:
         assert im.size == render.SIZE and im.n_frames == info["frames"] == len(render.video_steps(len(cycle.qpos)))
         assert im.info["duration"] == 1000 // render.FPS
+    from matplotlib import animation
+
+    if animation.FFMpegWriter.isAvailable():  # else an .mp4 is refused (test_cli.py)
+        assert render.write(cycle, tmp_path / "gait.mp4", renderer="stick")["frames"] == info["frames"]
+        assert (tmp_path / "gait.mp4").stat().st_size > 10_000
     steps = np.array([0, len(cycle.qpos) // 2])
     frames, how = render.mujoco_frames(cycle, steps)
     if frames is not None:  # an OpenGL context (EGL / OSMesa) works here: MuJoCo's own pictures

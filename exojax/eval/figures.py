@@ -66,7 +66,9 @@ def training_reward(metrics_csv: Path, out: Path) -> Path | None:
     ok = np.isfinite(x) & np.isfinite(y)
     if not ok.any():
         return None
-    maes = _mae_columns(list(rows[0]))
+    finite = lambda col: any(math.isfinite(num(r[col])) for r in rows)  # noqa: E731
+    maes = {j: kept for j, series in _mae_columns(list(rows[0])).items()
+            if (kept := [(lab, c) for lab, c in series if finite(c)])}
     plt = _plt()
     fig, axes = plt.subplots(2 if maes else 1, 1, figsize=(6, 6 if maes else 3.5), sharex=True, squeeze=False)
     ax = axes[0, 0]
