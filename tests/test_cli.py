@@ -94,3 +94,15 @@ def test_render_refuses_bad_output_before_loading_anything(tmp_path: Path, monke
     assert cli.main(["render", str(run), "--out", str(tmp_path / "x.png")]) == 2
     assert f"{run / 'config.toml'} does not exist" in capsys.readouterr().err
     assert not (tmp_path / "x.png").exists() and not (tmp_path / "gait.mp4").exists()
+
+
+def test_render_controller_choices_are_the_evaluated_controllers():
+    from exojax.eval import render
+    from exojax.eval.controllers import NAMES
+
+    import argparse
+
+    parser = argparse.ArgumentParser()
+    render.add_arguments(parser)
+    action = next(a for a in parser._actions if a.dest == "controller")
+    assert sorted(action.choices) == sorted(NAMES)

@@ -440,15 +440,15 @@ def render_run(run_dir: str | Path, out: str | Path, *, stage: int = 1, pattern:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of `exojax render`."""
-    from exojax.eval.controllers import NAMES
-
     parser.add_argument("run_dir", type=Path, help="training run folder (config.toml, policy/)")
     parser.add_argument("--out", type=Path, required=True, help="gait.mp4 (needs ffmpeg), gait.gif or strip.png")
     parser.add_argument("--stage", type=int, choices=(1, 2), default=1,
                         help="protocol stage: 1 = the desired speed classes' mean patterns, 2 = unseen (default 1)")
     parser.add_argument("--pattern", default=None, help="pattern name of that stage (default: its first)")
     parser.add_argument("--scale", type=float, default=1.0, help="desired scale factor (default 1)")
-    parser.add_argument("--controller", choices=NAMES, default="policy", help="controller (default: policy)")
+    # The names of exojax.eval.controllers.NAMES, written out: importing it pulls in jax, and --help stays fast.
+    parser.add_argument("--controller", choices=("policy", "pd", "computed-torque", "oracle", "zero"),
+                        default="policy", help="controller (default: policy)")
     parser.add_argument("--renderer", choices=RENDERERS, default="auto",
                         help="mujoco (OpenGL: EGL or OSMesa), stick (matplotlib), auto = mujoco where it works")
     parser.add_argument("--frames", type=int, default=8, help="frames of a .png strip (default 8)")
