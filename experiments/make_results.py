@@ -164,6 +164,14 @@ DRIVE_ROWS = (
     ("impedance", "oracle: computed torque that knows the user's torque", ("driver/oracle",)),
     ("impedance", "DDPG, setpoint offsets +-0.5 deg (300 k env steps), seeds 0-2", ("driver/ddpg/members/*",)),
 )
+# What the policy commands on the driver (`env.driver.offset_range_deg`, `action_expo`; summary only).
+DRIVER_ACTION_ROWS = (
+    ("impedance", "PD driver, zero action (`pd`)", ("driver/pd",)),
+    ("impedance", "DDPG, offsets +-0.5 deg, linear", ("driver/ddpg/members/*",)),
+    ("impedance", "DDPG, offsets +-0.5 / 0.5 / 0.1 deg (hip / knee / ankle), linear",
+     ("driver/ddpg_ankle01/members/*",)),
+    ("impedance", "DDPG, offsets +-0.5 deg, expo 0.8", ("driver/ddpg_expo08/members/*",)),
+)
 # The driver with its damping in the actuator (`env.driver.damping = "implicit"`): MJX keeps that
 # damping implicit even while the motor saturates, native MuJoCo does not (summary only).
 IMPLICIT_ROWS = (
@@ -260,6 +268,11 @@ def build() -> str:
         out += ["The exo's drive (`env.drive`; `docs/results/driver/`): the policy commanding torques held for "
                 "10 ms, or setpoint offsets of a PD driver that runs every 1 ms physics step. Mean MAE, deg; "
                 "DDPG as mean ± SD over seeds:", ""] + drives + [""]
+    actions = drive_table(DRIVER_ACTION_ROWS, paper=False)
+    if actions:
+        out += ["What the policy commands on the driver (1 ms physics steps, 300 k env steps, seeds 0-2; "
+                "`docs/results/driver/`): setpoint offsets per joint, through a linear map or the expo curve "
+                "(1 - e) a + e a^3, whose slope near zero is 1 - e:", ""] + actions + [""]
     implicit = drive_table(IMPLICIT_ROWS, paper=False)
     if implicit:
         out += ["The driver with its damping inside the exo actuator (`env.driver.damping = \"implicit\"`, "
