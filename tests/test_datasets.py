@@ -19,7 +19,7 @@ GRADED = ("very_slow", "slow", "medium", "fast")
 
 @pytest.fixture(scope="module")
 def sets():
-    return {n: load_set(n) for n in ("desired", "baseline", "unseen")}
+    return {n: load_set(n) for n in ("desired", "baseline", "unseen", "validation")}
 
 
 def _mean(ps, cls):
@@ -84,6 +84,48 @@ def test_unseen_is_healthy_held_out_and_classed(sets) -> None:
         assert abs(_mean(d, best).stride_time_s - p.stride_time_s) == pytest.approx(
             abs(_mean(d, p.speed_class).stride_time_s - p.stride_time_s)
         ), p.name
+
+
+def test_validation_sources_are_used_in_no_other_set(sets) -> None:
+    v = sets["validation"]
+    assert sorted(p.source for p in v) == ["pinzone2014_children"] * 2 + ["schwartz2008_children"] * 5 + ["scone_norm"]
+    others = {p.source for n in ("desired", "unseen") for p in sets[n]} | {p.source for p in load_set("desired_trials")}
+    assert not {p.source for p in v} & others
+    assert not any("fukuchi" in p.source or "winner" in p.source or "opensim" in p.source for p in v)
+    assert all(p.statistic == "mean" for p in v)
+    assert all("children" in p.source for p in v if p.source != "scone_norm")  # labelled as children
+    d = sets["desired"]
+    desired_classes = {p.speed_class for p in d}
+    for p in v:  # class = desired class whose mean stride time is nearest, as for the unseen set
+        best = min(abs(_mean(d, c).stride_time_s - p.stride_time_s) for c in desired_classes)
+        assert abs(_mean(d, p.speed_class).stride_time_s - p.stride_time_s) == pytest.approx(best), p.name
+        assert 60 <= int(np.argmax(p.angles_deg[:, 1])) <= 80, p.name  # heel strike at 0 %: knee peak in swing
+        assert abs(p.angles_deg[0, 1]) < 10.0, p.name
+
+
+def test_validation_scone_ankle_carries_its_norm_offset(sets) -> None:
+    (scone,) = [p for p in sets["validation"] if p.source == "scone_norm"]
+    ankle = scone.angles_deg[:, 2]
+    # default.zml stores the ankle 20 deg low (norm_offset = 20): -22.3 at 0 %, max -7.5, min -39.9
+    assert ankle[0] == pytest.approx(-2.3, abs=1e-9)
+    assert ankle.max() == pytest.approx(12.5, abs=1e-9) and ankle.min() == pytest.approx(-19.9, abs=1e-9)
+    assert scone.angles_deg[0, 0] == pytest.approx(33.0, abs=1e-9)  # hip: no offset
+    assert scone.stride_time_s == _mean(sets["desired"], "natural").stride_time_s
+
+
+def test_validation_schwartz_stride_times_follow_dimensionless_cadence(sets) -> None:
+    v = {p.name: p for p in sets["validation"]}
+    order = ("very_slow", "slow", "free", "fast", "very_fast")
+    # the supplement's mean dimensionless cadence per class (sheet ANOVA): T = 2 / (f^ sqrt(g / L))
+    cadence = (0.3371554567493847, 0.4550383745737894, 0.5647953287399871, 0.6622475996333951, 0.7575141857298476)
+    leg = np.mean([0.86, 0.91, 0.84, 0.97, 0.84, 0.98, 0.78, 0.85])  # desired subjects 05-09, 11-13
+    for name, c in zip(order, cadence):
+        assert v[f"schwartz2008_{name}"].stride_time_s == pytest.approx(round(2.0 / (c * np.sqrt(9.81 / leg)), 4),
+                                                                        abs=1e-12)
+    hip_rom = [v[f"schwartz2008_{n}"].rom_deg[0] for n in order]
+    assert all(a < b for a, b in zip(hip_rom, hip_rom[1:])), hip_rom  # hip ROM grows with speed
+    for c in ("centre1", "centre2"):  # children at self-selected speed: the Schwartz free stride time
+        assert v[f"pinzone2014_{c}"].stride_time_s == v["schwartz2008_free"].stride_time_s
 
 
 def test_stride_times_are_plausible(sets) -> None:

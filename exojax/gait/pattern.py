@@ -27,7 +27,7 @@ JOINTS = ("hip", "knee", "ankle")
 PATTERN_COLUMNS = ("percent", "hip_deg", "knee_deg", "ankle_deg")
 INDEX_COLUMNS = ("name", "file", "stride_time_s", "speed_class", "source", "subject", "statistic")
 STATISTICS = ("mean", "mean-1sd", "mean+1sd", "subject")
-SET_NAMES = ("desired", "desired_trials", "baseline", "unseen")
+SET_NAMES = ("desired", "desired_trials", "baseline", "unseen", "validation")
 # The paper's classes; any other lower-case identifier is accepted as a labelled extra class.
 SPEED_CLASSES = ("very_slow", "slow", "medium", "fast", "natural")
 
