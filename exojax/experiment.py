@@ -37,6 +37,8 @@ CONFIG_VERSION = 1
 # Stage 1 / 2 desired scales of the paper (0.5, 0.6, ..., 1.2); kept in step with
 # exojax.eval.protocol.SCALES (not imported: that module pulls in the gait package).
 PAPER_SCALES: tuple[float, ...] = tuple(round(0.5 + 0.1 * i, 1) for i in range(8))
+# The protocol's stages, as exojax.eval.protocol.STAGES (not imported, for the same reason).
+STAGES: tuple[int | str, ...] = (1, 2, "val")
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+-]*$")
 
 
@@ -84,8 +86,11 @@ class EvalConfig:
     seed: int = 0  # seeds the protocol's random baseline / user draws (same on every run)
     repetitions: int = 10
     scales: tuple[float, ...] = PAPER_SCALES
-    stages: tuple[int, ...] = (1, 2)
+    # Stages of `exojax train --evaluate`: 1, 2 and "val" (the validation set, Stage 2's protocol).
+    stages: tuple[int | str, ...] = (1, 2)
     unseen_set: str = "unseen"  # Stage 2 patterns: a set name under datasets/ or a folder
+    # Patterns of the validation stage (choices are made on it and on Stage 1, never on Stage 2).
+    validation_set: str = "validation"
 
     def __post_init__(self) -> None:
         if not 0 <= self.seed < 2**32:
@@ -94,10 +99,13 @@ class EvalConfig:
             raise ValueError(f"eval.repetitions = {self.repetitions}: must be >= 1")
         if not self.scales or any(not 0.0 < s <= 2.0 for s in self.scales):
             raise ValueError(f"eval.scales = {list(self.scales)}: need at least one scale, each in (0, 2]")
-        if not self.stages or any(s not in (1, 2) for s in self.stages) or len(set(self.stages)) != len(self.stages):
-            raise ValueError(f"eval.stages = {list(self.stages)}: must be distinct entries of 1, 2")
+        if (not self.stages or any(isinstance(s, bool) or s not in STAGES for s in self.stages)
+                or len(set(self.stages)) != len(self.stages)):
+            raise ValueError(f"eval.stages = {list(self.stages)}: must be distinct entries of 1, 2, \"val\"")
         if not self.unseen_set:
             raise ValueError("eval.unseen_set must not be empty")
+        if not self.validation_set:
+            raise ValueError("eval.validation_set must not be empty")
 
 
 def _env_config_type() -> type:

@@ -59,6 +59,47 @@ def test_stage2_covers_every_unseen_pattern_and_class(sets):
     assert all(p.stride_time_s == by_class[p.speed_class] for p in pats)
 
 
+def test_validation_stage_is_stage2s_protocol_on_the_validation_set(sets):
+    desired, baseline, unseen = sets
+    validation = gait.load_set("validation")
+    pats = P.stage_patterns("val", desired, validation)
+    assert pats.names == validation.names and len(pats) == 8
+    by_class = {p.speed_class: p.stride_time_s for p in desired if p.statistic == "mean"}
+    assert {p.speed_class for p in pats} == set(by_class)  # rank assignment: every class covered
+    assert all(p.stride_time_s == by_class[p.speed_class] for p in pats)
+    # slowest two (Schwartz very slow 1.775 s, slow 1.316 s) -> very_slow; fastest (very fast, 0.790 s) -> fast
+    assigned = {p.name: p.speed_class for p in pats}
+    assert assigned["schwartz2008_very_slow"] == assigned["schwartz2008_slow"] == "very_slow"
+    assert assigned["schwartz2008_very_fast"] == "fast"
+    prot = _build("val", pats, baseline, scales=(0.6, 1.2), repetitions=1)
+    assert len(prot) == 16 and prot.stage == "val"
+    # each stage draws its users from its own fixed seed entry: stage 1 and 2 as before, val apart
+    for stage, entry in ((1, 1), (2, 2), ("val", 3)):
+        ps = pats if stage == "val" else P.stage_patterns(stage, desired, unseen)
+        prot = _build(stage, ps, baseline, scales=(1.0,), repetitions=1)
+        rng = np.random.default_rng([0, entry, 0xE7A1])
+        assert np.array_equal(prot.baseline_index, rng.integers(0, len(baseline), len(ps)))
+    with pytest.raises(ValueError, match="stage val needs a non-empty validation pattern set"):
+        P.stage_patterns("val", desired, None)
+    with pytest.raises(ValueError, match="must be 1, 2 or 'val'"):
+        P.stage_patterns(3, desired, unseen)
+
+
+def test_stage_lists_parse_and_bad_ones_name_the_option():
+    assert P.parse_stages("1,val") == (1, "val") and P.parse_stages("all") == (1, 2) and P.parse_stages("2") == (2,)
+    assert [P.stage_prefix(s) for s in (1, 2, "val")] == ["stage1", "stage2", "val"]
+    for bad in ("3", "1,1", "", "validation"):
+        with pytest.raises(ValueError, match="--stages"):
+            P.parse_stages(bad)
+    from exojax.config import ConfigError
+    from exojax.experiment import experiment_from_dict
+
+    cfg = experiment_from_dict({"config_version": 1, "eval": {"stages": [1, "val"]}})
+    assert cfg.eval.stages == (1, "val") and cfg.eval.validation_set == "validation"
+    with pytest.raises(ConfigError, match='eval.stages = \\[1, 3\\]: must be distinct entries of 1, 2, "val"'):
+        experiment_from_dict({"config_version": 1, "eval": {"stages": [1, 3]}})
+
+
 def test_tables_match_hand_computed_statistics(tmp_path):
     eps = [
         {"speed_class": "slow", "mae_hip_deg": 1.0, "mae_knee_deg": 2.0, "mae_ankle_deg": 0.5},

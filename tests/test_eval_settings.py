@@ -260,3 +260,50 @@ def test_a_run_folder_can_be_evaluated_into_another_out(tmp_path: Path, stub, ca
     assert cli.main([*args, "--out", str(tmp_path / "elsewhere")]) == 0
     assert (tmp_path / "elsewhere" / "zero-mujoco" / "stage1.md").is_file() and not (run / "eval").exists()
     assert str(tmp_path / "elsewhere" / "zero-mujoco" / "stage1.md") in capsys.readouterr().out
+
+
+def test_validation_stage_runs_stage2s_protocol_on_the_validation_set(tmp_path: Path, stub, capsys):
+    out = tmp_path / "out"
+    summary, log = _eval(out, stages=(2, "val"))
+    assert [len(c["patterns"]) for c in stub] == [14, 8]
+    validation, desired = gait.load_set("validation"), gait.load_set("desired")
+    assert [p.name for p in stub[1]["patterns"]] == validation.names
+    class_time = {p.speed_class: p.stride_time_s for p in desired if p.statistic == "mean"}
+    assert all(p.stride_time_s == class_time[p.speed_class] for p in stub[1]["patterns"])  # Stage 2's timing
+    assert {p.speed_class for p in stub[1]["patterns"]} == set(class_time)
+    assert "stage val timing: assigned" in log and "scone_norm_natural -> " in log
+    for name in ("overall", "by_speed", "by_subject", "by_scale", "by_baseline_scale", "episodes"):
+        assert (out / f"val_{name}.csv").is_file(), name
+    md = (out / "val.md").read_text()
+    assert md.startswith("# Validation (sources in neither Stage 1 nor Stage 2)") and "### Pattern timing" in md
+    settings = json.loads((out / "settings.json").read_text())
+    assert settings["stages"] == [2, "val"] and settings["validation_set"] == "validation"
+    assert [r["pattern"] for r in settings["val_assignment"]] == validation.names
+    assert len(settings["stage2_assignment"]) == 14
+    assert set(summary["stages"]) == {2, "val"} and summary["stages"]["val"]["episodes"] == 8
+    # the same folder with only stage 2 again: other settings, refused; --force leaves no val_* behind
+    with pytest.raises(R.EvalFolderError, match="stages"):
+        _eval(out, stages=(2,))
+    _eval(out, stages=(2,), force=True)
+    assert not list(out.glob("val*")) and (out / "stage2.md").is_file()
+    # the CLI: --stage val, and lists
+    args = ["evaluate", "--out", str(tmp_path / "cli"), "--controller", "zero", "--engine", "mujoco", "--repetitions",
+            "1"]
+    assert cli.main([*args, "--stage", "1,val"]) == 0
+    assert f"stage val: {tmp_path / 'cli' / 'zero-mujoco' / 'val.md'}" in capsys.readouterr().out
+    assert cli.main([*args, "--stage", "3"]) == 2
+    assert "--stage '3'" in capsys.readouterr().err
+
+
+def test_validation_stage_refuses_a_patterns_folder_and_reads_older_settings(tmp_path: Path, mine: Path, stub):
+    with pytest.raises(ValueError, match="validation stage always runs the configured validation set"):
+        _eval(tmp_path / "refused", stages=("val",), patterns=mine)
+    assert not stub and not (tmp_path / "refused").exists()
+    out = tmp_path / "out"
+    _eval(out)
+    settings = json.loads((out / "settings.json").read_text())
+    del settings["validation_set"]  # written before the validation stage existed: the shipped set
+    (out / "settings.json").write_text(json.dumps(settings))
+    _eval(out)
+    with pytest.raises(R.EvalFolderError, match="validation_set"):
+        _eval(out, validation_set=str(mine))

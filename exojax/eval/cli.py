@@ -1,6 +1,6 @@
 """`exojax evaluate`: Stage 1 / Stage 2 tables and figures for a run or a baseline controller.
 
-    exojax evaluate DIR [--stage 1|2|all] [--patterns FOLDER] [--timing assigned|own]
+    exojax evaluate DIR [--stage 1|2|val|all|1,val...] [--patterns FOLDER] [--timing assigned|own]
                         [--controller policy|pd|computed-torque|oracle|zero] [--engine mjx|mujoco]
                         [--seed N] [--repetitions N] [--out PARENT] [--force]
     exojax evaluate --config experiments/default.toml --controller pd --out DIR [...]
@@ -8,7 +8,9 @@
 The first form evaluates a training run (DIR/config.toml, DIR/policy/) into
 DIR/eval/<controller>[-mujoco][-<patterns folder>]/ (PARENT/... with --out). The second
 evaluates a baseline controller on an experiment's env without a trained run, into
-DIR/<controller>[...]/. A folder holding an evaluation with other settings is refused
+DIR/<controller>[...]/. `--stage val` runs the validation set (sources in neither Stage 1 nor
+Stage 2) with Stage 2's protocol: choose options and checkpoints on it and on Stage 1, never on
+Stage 2. A folder holding an evaluation with other settings is refused
 (--force replaces it); the result table and the Markdown path are printed at the end.
 """
 
@@ -23,11 +25,13 @@ HELP = "evaluate a run or a baseline controller on the Stage 1 / 2 protocol (tab
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of `exojax evaluate`."""
     parser.add_argument("run_dir", nargs="?", type=Path, help="training run folder (config.toml, policy/)")
-    parser.add_argument("--stage", choices=("1", "2", "all"), default="all", help="protocol stage (default: all)")
+    parser.add_argument("--stage", default="all",
+                        help="protocol stage: 1, 2, val (the validation set, Stage 2's protocol), a comma-separated "
+                             "list such as 1,val, or all = 1,2 (default: all)")
     parser.add_argument("--patterns", type=Path, default=None,
                         help="pattern folder (dataset format): replaces the unseen set in stage 2, the desired set in stage 1")
     parser.add_argument("--timing", choices=("assigned", "own"), default=None,
-                        help="stage 2 stride times: assigned = the paper's protocol, each pattern assigned to a "
+                        help="stage 2 (and val) stride times: assigned = the paper's protocol, each pattern assigned to a "
                              "speed class by rank of its stride time and run at that class's stride time; own = "
                              "each pattern at its own stride time and speed class (default: assigned for the "
                              "shipped unseen set, own for a --patterns folder); the assignment is printed and "
@@ -50,9 +54,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the evaluation and print the overall MAE table and where the Markdown went."""
+    from exojax.eval.protocol import parse_stages
     from exojax.eval.run import evaluate, evaluate_run, format_summary, output_name
 
-    stages = (1, 2) if args.stage == "all" else (int(args.stage),)
+    stages = parse_stages(args.stage, option="--stage")
     if args.repetitions is not None and args.repetitions < 1:
         raise ValueError(f"--repetitions {args.repetitions}: must be >= 1")
     if args.run_dir is not None:
@@ -77,7 +82,8 @@ def run(args: argparse.Namespace) -> int:
                            patterns=args.patterns, seed=cfg.eval.seed if args.seed is None else args.seed,
                            scales=cfg.eval.scales,
                            repetitions=cfg.eval.repetitions if args.repetitions is None else args.repetitions,
-                           unseen_set=cfg.eval.unseen_set, timing=args.timing, force=args.force,
+                           unseen_set=cfg.eval.unseen_set, validation_set=cfg.eval.validation_set,
+                           timing=args.timing, force=args.force,
                            header={"config": str(args.config) if args.config else "defaults"})
     print(format_summary(summary))
     return 0

@@ -1,11 +1,12 @@
-"""Evaluate a controller on the paper's Stage 1 / Stage 2 protocol and write tables and figures.
+"""Evaluate a controller on the paper's Stage 1 / Stage 2 protocol (and the validation stage); write tables and figures.
 
 `evaluate_run(DIR, ...)` evaluates a training run folder (DIR/config.toml, DIR/policy/);
 `evaluate(env_config, out_dir, ...)` runs any controller on an EnvConfig without a run
 (the PD / computed-torque / zero baselines). Output folder (under DIR/eval/ for a run):
 `<controller>[-mujoco][-<patterns folder name>]/`, suffixes only when given, with
 
-- `stage{n}_overall.csv` (joint, mae_deg_mean, mae_deg_sd, episodes; rows hip, knee, ankle),
+- `stage{n}_overall.csv` (joint, mae_deg_mean, mae_deg_sd, episodes; rows hip, knee, ankle;
+  `val_*` for the validation stage, as every file below),
 - `stage{n}_by_speed.csv`, `_by_subject.csv` (baseline subject), `_by_scale.csv` (desired
   scale), `_by_baseline_scale.csv`: the same statistics per group,
 - `stage{n}_episodes.csv`: one row per episode (spec, MAE per joint, return, failure,
@@ -14,13 +15,15 @@
   `training_reward.png` when DIR/metrics.csv exists).
 
 Patterns: Stage 1 runs the mean pattern of every speed class of the desired set; Stage 2 the
-unseen set. `patterns` (a folder in the dataset format) replaces the unseen set in Stage 2;
+unseen set; the validation stage `"val"` the validation set (`eval.validation_set`), with Stage
+2's protocol and timing (options and checkpoints are chosen on it and on Stage 1, never on
+Stage 2). `patterns` (a folder in the dataset format) replaces the unseen set in Stage 2;
 in Stage 1 it replaces the desired set: its `mean` pattern per speed class, or, when it has
 none, every pattern at its own stride time. Stage 2 timing: `assigned` (the paper's: each
 pattern assigned to a speed class and run at that class's stride time, `exojax.eval.protocol`)
 or `own` (each pattern at its own stride time, labelled with its own speed class); default
 `assigned` for the configured unseen set, `own` for any other `patterns` folder. The
-assignment used is printed and written to settings.json and stage2.md. Episodes with a
+assignment used is printed and written to settings.json and stage2.md (val.md). Episodes with a
 physics failure stay in the tables (their MAE is over the steps before the failure) and are
 counted in the Markdown.
 
@@ -41,7 +44,7 @@ from typing import Any, TextIO
 import numpy as np
 
 from exojax.eval import tables
-from exojax.eval.protocol import REPETITIONS, SCALES, build_protocol, stage_patterns
+from exojax.eval.protocol import REPETITIONS, SCALES, build_protocol, check_stage, stage_patterns, stage_prefix
 
 GROUPS = (
     ("by_speed", "speed_class", "speed class"),
@@ -49,14 +52,17 @@ GROUPS = (
     ("by_scale", "scale", "desired scale"),
     ("by_baseline_scale", "baseline_scale", "baseline scale"),
 )
-STAGE_TITLES = {1: "Stage 1 (seen patterns)", 2: "Stage 2 (unseen patterns)"}
+STAGE_TITLES = {1: "Stage 1 (seen patterns)", 2: "Stage 2 (unseen patterns)",
+                "val": "Validation (sources in neither Stage 1 nor Stage 2)"}
 ENGINES = ("mjx", "mujoco")
 TIMINGS = ("assigned", "own")
 SETTINGS = "settings.json"
 # What makes two evaluations in one folder the same; anything else (wall time, paths of the
 # run folder) may differ between reruns.
-COMPARED = ("controller", "engine", "patterns", "seed", "scales", "repetitions", "stages", "timing", "unseen_set")
-LEGACY = {"timing": "assigned"}  # settings.json written before `timing` existed: always the rank assignment
+COMPARED = ("controller", "engine", "patterns", "seed", "scales", "repetitions", "stages", "timing", "unseen_set",
+            "validation_set")
+# settings.json written before `timing` / `validation_set` existed: always the rank assignment, the shipped set
+LEGACY = {"timing": "assigned", "validation_set": "validation"}
 
 
 class EvalFolderError(FileExistsError):
@@ -82,23 +88,25 @@ def default_timing(patterns: str | Path | None, unseen_set: str | Path = "unseen
     return "own"
 
 
-def stage_pattern_set(stage: int, desired, unseen, override=None, timing: str = "assigned"):
+def stage_pattern_set(stage, desired, unseen, override=None, timing: str = "assigned"):
     """The desired patterns of `stage`, with a user's folder `override` (a PatternSet) if given.
 
     Stage 2 with timing `assigned`: each pattern runs at the stride time of its assigned
     speed class (`stage_patterns`); `own`: at its own stride time, with its own class label.
+    Stage "val": the same, with the validation set as `unseen` (no override).
     """
     from exojax.gait import PatternSet
 
+    stage = check_stage(stage)
     if timing not in TIMINGS:
         raise ValueError(f"timing {timing!r}: must be one of {', '.join(TIMINGS)}")
-    if stage == 2:
-        source = override if override is not None else unseen
+    if stage in (2, "val"):
+        source = override if override is not None and stage == 2 else unseen
         if timing == "own":
             if source is None or len(source) == 0:
-                raise ValueError("stage 2 needs a non-empty unseen pattern set")
+                raise ValueError(f"stage {stage} needs a non-empty pattern set")
             return PatternSet(tuple(source), source.folder, source.set)
-        return stage_patterns(2, desired, source)
+        return stage_patterns(stage, desired, source)
     if override is None:
         return stage_patterns(1, desired)
     if any(p.statistic == "mean" for p in override):
@@ -121,9 +129,9 @@ def _timing_note(timing: str) -> str:
     return "own: each pattern runs at its own stride time and speed class (--timing assigned: the paper's assignment)"
 
 
-def assignment_lines(rows: list[dict], timing: str) -> list[str]:
-    """The Stage 2 assignment as text, one line per pattern: pattern -> speed class -> stride time."""
-    lines = [f"stage 2 timing: {_timing_note(timing)}"]
+def assignment_lines(rows: list[dict], timing: str, stage=2) -> list[str]:
+    """The Stage 2 (or validation) assignment as text, one line per pattern: pattern -> speed class -> stride time."""
+    lines = [f"stage {stage} timing: {_timing_note(timing)}"]
     for r in rows:
         own = "" if timing == "own" else f" (own: {r['own_speed_class']}, {r['own_stride_time_s']:.3f} s)"
         lines.append(f"  {r['pattern']} -> {r['speed_class']} -> {r['stride_time_s']:.3f} s{own}")
@@ -156,7 +164,7 @@ def _result_files(out_dir: Path) -> list[Path]:
         return []
     names = {SETTINGS, "training_reward.png"}
     return sorted(f for f in out_dir.iterdir()
-                  if f.is_file() and (f.name in names or f.name.startswith(("stage1", "stage2"))))
+                  if f.is_file() and (f.name in names or f.name.startswith(("stage1", "stage2", "val_", "val."))))
 
 
 def check_output(out_dir: str | Path, settings: dict[str, Any], *, force: bool = False) -> list[Path]:
@@ -245,16 +253,16 @@ def _interaction_table(episodes: list[dict], joints: tuple[str, ...]) -> list[di
     return out
 
 
-def write_stage(out_dir: Path, stage: int, protocol, result, *, header: dict[str, Any],
+def write_stage(out_dir: Path, stage, protocol, result, *, header: dict[str, Any],
                 metrics_csv: Path | None = None, timing: list[dict] | None = None) -> dict:
-    """Write the CSV / Markdown tables and figures of one stage; returns its summary.
+    """Write the CSV / Markdown tables and figures of one stage (1, 2 or "val"); returns its summary.
 
-    `timing`: the Stage 2 assignment rows (`assignment`), shown under the header.
+    `timing`: the Stage 2 / validation assignment rows (`assignment`), shown under the header.
     """
     from exojax.eval import figures
 
     out_dir.mkdir(parents=True, exist_ok=True)
-    p = f"stage{stage}"
+    p = stage_prefix(stage)
     episodes = _episode_rows(protocol, result)
     tables.write_csv(out_dir / f"{p}_episodes.csv", episodes)
     overall = tables.overall(episodes)
@@ -292,12 +300,13 @@ def write_stage(out_dir: Path, stage: int, protocol, result, *, header: dict[str
 
 def evaluate(env_config, out_dir: str | Path, *, stages=(1, 2), controller: str = "pd", engine: str = "mjx",
              patterns: str | Path | None = None, seed: int = 0, scales=SCALES, repetitions: int = REPETITIONS,
-             unseen_set: str = "unseen", policy_dir: str | Path | None = None, metrics_csv: Path | None = None,
-             batch_size: int = 200, header: dict | None = None, timing: str | None = None,
-             force: bool = False, stream: TextIO | None = None) -> dict:
-    """Run `controller` on the protocol's `stages` for `env_config`; write everything to `out_dir`.
+             unseen_set: str = "unseen", validation_set: str = "validation", policy_dir: str | Path | None = None,
+             metrics_csv: Path | None = None, batch_size: int = 200, header: dict | None = None,
+             timing: str | None = None, force: bool = False, stream: TextIO | None = None) -> dict:
+    """Run `controller` on the protocol's `stages` (1, 2, "val") for `env_config`; write everything to `out_dir`.
 
-    timing: Stage 2 timing (`TIMINGS`; default `default_timing`). force: replace an
+    timing: Stage 2 and validation timing (`TIMINGS`; default `default_timing`; the validation
+    set is the shipped one, or `validation_set`, never `patterns`). force: replace an
     evaluation with other settings in `out_dir`. Progress and the plan go to `stream` (stderr).
     """
     from exojax import gait
@@ -308,9 +317,13 @@ def evaluate(env_config, out_dir: str | Path, *, stages=(1, 2), controller: str 
         raise ValueError(f"engine {engine!r}: must be one of {', '.join(ENGINES)}")
     if controller not in C.NAMES:
         raise ValueError(f"controller {controller!r}: must be one of {', '.join(C.NAMES)}")
-    stages = tuple(int(s) for s in stages)
-    if not stages or any(s not in (1, 2) for s in stages):
-        raise ValueError(f"stages {stages}: must be 1, 2 or both")
+    stages = tuple(check_stage(s) for s in stages)
+    if not stages or len(set(stages)) != len(stages):
+        raise ValueError(f"stages {stages}: must be distinct entries of 1, 2, 'val'")
+    if patterns is not None and "val" in stages:
+        raise ValueError("--patterns replaces the desired set in stage 1 and the unseen set in stage 2; the "
+                         f"validation stage always runs the configured validation set ({validation_set}): "
+                         "evaluate it without --patterns")
     timing = default_timing(patterns, unseen_set) if timing is None else timing
     if timing not in TIMINGS:
         raise ValueError(f"timing {timing!r}: must be one of {', '.join(TIMINGS)}")
@@ -319,22 +332,26 @@ def evaluate(env_config, out_dir: str | Path, *, stages=(1, 2), controller: str 
     desired = gait.load_set(env_config.desired_set)
     baseline = gait.load_set(env_config.baseline_set)
     unseen = gait.load_set(unseen_set) if 2 in stages and override is None else None
+    validation = gait.load_set(validation_set) if "val" in stages else None
     env_config = C.env_config_for(controller, env_config)  # zero: torque drive; impedance baselines: feedback
     out_dir = Path(out_dir)
     u = env_config.user
     plans = []
     for stage in stages:
-        pats = stage_pattern_set(stage, desired, unseen, override, timing)
+        held_out = validation if stage == "val" else unseen
+        pats = stage_pattern_set(stage, desired, held_out, override, timing)
         prot = build_protocol(stage, pats, baseline, seed=seed, kp_range=u.kp_range, kd_range=u.kd_range,
                               torque_limit_range=u.torque_limit_range, scales=tuple(scales),
                               repetitions=repetitions)
-        rows = assignment(pats, override if override is not None else unseen) if stage == 2 else None
+        rows = None
+        if stage in (2, "val"):
+            rows = assignment(pats, override if override is not None and stage == 2 else held_out)
         plans.append((stage, pats, prot, rows))
     settings = {"controller": controller, "engine": engine, "drive": env_config.drive, "seed": seed,
                 "patterns": str(Path(patterns).resolve()) if patterns is not None else "dataset sets",
                 **(header or {}), "stages": list(stages), "scales": list(scales), "repetitions": repetitions,
-                "unseen_set": str(unseen_set), "timing": timing}
-    _prepare_output(out_dir, settings, next((r for *_, r in plans if r is not None), None), force=force, log=log)
+                "unseen_set": str(unseen_set), "validation_set": str(validation_set), "timing": timing}
+    _prepare_output(out_dir, settings, {stage: r for stage, *_, r in plans if r is not None}, force=force, log=log)
     from exojax.sim.model import build_model
 
     model = build_model(env_config.model)
@@ -351,23 +368,25 @@ def evaluate(env_config, out_dir: str | Path, *, stages=(1, 2), controller: str 
         finally:
             progress.close()
         wall = time.perf_counter() - t0
-        stage_head = {**head, **({"timing": timing} if stage == 2 else {}), "wall_s (incl. compile)": f"{wall:.0f}"}
+        stage_head = {**head, **({"timing": timing} if stage in (2, "val") else {}),
+                      "wall_s (incl. compile)": f"{wall:.0f}"}
         s = write_stage(out_dir, stage, prot, result, header=stage_head, metrics_csv=metrics_csv, timing=rows)
         s["wall_s"] = wall
         summary["stages"][stage] = s
     return summary
 
 
-def _prepare_output(out_dir: Path, settings: dict[str, Any], rows: list[dict] | None, *, force: bool,
+def _prepare_output(out_dir: Path, settings: dict[str, Any], rows: dict[Any, list[dict]], *, force: bool,
                     log: TextIO) -> None:
-    """Check the folder (before any compile), print the Stage 2 assignment, write settings.json."""
+    """Check the folder (before any compile), print the Stage 2 / validation assignments, write settings.json."""
     stale = check_output(out_dir, settings, force=force)
-    if rows is not None:
-        print("\n".join(assignment_lines(rows, settings["timing"])), file=log)
+    for stage, r in rows.items():
+        print("\n".join(assignment_lines(r, settings["timing"], stage)), file=log)
     for f in stale:  # same settings (or --force): the old results go, none are mixed with the new
         f.unlink()
     out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / SETTINGS).write_text(json.dumps({**settings, "stage2_assignment": rows}, indent=2) + "\n")
+    assigned = {"stage2_assignment": rows.get(2)} | ({"val_assignment": rows["val"]} if "val" in rows else {})
+    (out_dir / SETTINGS).write_text(json.dumps({**settings, **assigned}, indent=2) + "\n")
 
 
 def _rollout(engine: str, env_config, model, pats, baseline, prot, controller: str, *, policy_dir, seed: int,
@@ -405,8 +424,8 @@ def evaluate_run(run_dir: str | Path, *, stages=(1, 2), controller: str = "polic
                  out: str | Path | None = None) -> dict:
     """Evaluate a run folder: writes DIR/eval/<controller>[-mujoco][-<patterns>]/; returns the summary.
 
-    The env, protocol seed (default: the run's eval.seed), scales and repetitions come from
-    DIR/config.toml; the policy from DIR/policy/. `out` replaces DIR/eval as the parent
+    The env, protocol seed (default: the run's eval.seed), scales, repetitions and the unseen
+    and validation sets come from DIR/config.toml; the policy from DIR/policy/. `out` replaces DIR/eval as the parent
     folder; timing and force as in `evaluate`.
     """
     run_dir = Path(run_dir)
@@ -418,5 +437,6 @@ def evaluate_run(run_dir: str | Path, *, stages=(1, 2), controller: str = "polic
     return evaluate(cfg.env, folder, stages=stages, controller=controller, engine=engine, patterns=patterns,
                     seed=cfg.eval.seed if seed is None else seed, scales=cfg.eval.scales,
                     repetitions=cfg.eval.repetitions if repetitions is None else repetitions,
-                    unseen_set=cfg.eval.unseen_set, policy_dir=policy_dir if controller == "policy" else None,
+                    unseen_set=cfg.eval.unseen_set, validation_set=cfg.eval.validation_set,
+                    policy_dir=policy_dir if controller == "policy" else None,
                     metrics_csv=run_dir / "metrics.csv", header={"run": str(run_dir)}, timing=timing, force=force)

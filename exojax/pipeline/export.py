@@ -17,18 +17,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--engine", choices=["mujoco", "mjx"], default=None,
                         help="then evaluate RUN/policy with this engine (mujoco = sim-to-sim check in native "
                              "MuJoCo, via `exojax evaluate`'s evaluate_run)")
-    parser.add_argument("--stages", default="1", help="evaluation stages with --engine, e.g. 1 or 1,2 (default 1)")
+    parser.add_argument("--stages", default="1",
+                        help="evaluation stages with --engine, e.g. 1, 1,2 or 1,val (default 1)")
 
 
-def parse_stages(text: str) -> tuple[int, ...]:
-    """'1,2' -> (1, 2); only stages 1 and 2 exist."""
-    try:
-        stages = tuple(int(s) for s in text.split(",") if s.strip())
-    except ValueError:
-        raise ValueError(f"--stages {text!r}: expected a comma-separated list of 1 and 2") from None
-    if not stages or any(s not in (1, 2) for s in stages):
-        raise ValueError(f"--stages {text!r}: expected a comma-separated list of 1 and 2")
-    return stages
+def parse_stages(text: str) -> tuple[int | str, ...]:
+    """'1,2' -> (1, 2); '1,val' -> (1, 'val'): stages 1, 2 and val (the validation set)."""
+    from exojax.eval.protocol import parse_stages as parse
+
+    return parse(text, option="--stages")
 
 
 def load_evaluate_run():
@@ -72,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def sim_to_sim(run_dir: Path, stages: tuple[int, ...], result: object) -> str:
+def sim_to_sim(run_dir: Path, stages: tuple[int | str, ...], result: object) -> str:
     """MAE per joint, MJX vs native MuJoCo, where both evaluations of RUN/policy exist."""
     from exojax.pipeline.sweep import eval_overall
 

@@ -9,7 +9,7 @@ and writes `DIR/summary.csv` + `summary.md` (per grid point and joint: mean and 
 seeds of the MAE in degrees) and `DIR/members.csv` (one row per member). With `--ensemble`
 the members are also combined into `DIR/ensemble/` (`exojax ensemble`: the mean of their
 actions, measured steadier than any one seed out of distribution), evaluated on the same
-stages, and summarised as the sources `ensemble_stage<s>` (grid values "all").
+stages, and summarised as the sources `ensemble_stage<s>` / `ensemble_val` (grid values "all").
 """
 
 from __future__ import annotations
@@ -36,7 +36,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="override a config value for every member")
     parser.add_argument("--out", type=Path, default=None, help="sweep folder (default runs/<name>-sweep-<timestamp>)")
-    parser.add_argument("--stages", default="1", help="evaluation stages per member, e.g. 1 or 1,2 (default 1)")
+    parser.add_argument("--stages", default="1",
+                        help="evaluation stages per member, e.g. 1, 1,2 or 1,2,val (val: the validation set; "
+                             "default 1)")
     parser.add_argument("--no-eval", action="store_true", help="train and export only; summarise training MAE")
     parser.add_argument("--ensemble", action="store_true",
                         help="also combine all members into DIR/ensemble (mean action) and evaluate it")
@@ -122,23 +124,25 @@ def members_of(seeds: Sequence[int], grid: Sequence[tuple[str, Sequence[float]]]
     return out
 
 
-def eval_overall(result: Any, member_dir: Path, stage: int, folder: str = "policy") -> dict[str, float] | None:
-    """{joint: MAE deg} of a member's stage `stage` overall table, or None.
+def eval_overall(result: Any, member_dir: Path, stage: int | str, folder: str = "policy") -> dict[str, float] | None:
+    """{joint: MAE deg} of a member's stage `stage` (1, 2, "val") overall table, or None.
 
     Read from evaluate_run's result ({"stages": {1: {"overall": rows, ...}}}, rows with joint
-    and mae_deg_mean), else from the CSV it writes (`eval/<folder>/stage<s>_overall.csv`; folder
-    "policy" for MJX, "policy-mujoco" for native MuJoCo).
+    and mae_deg_mean), else from the CSV it writes (`eval/<folder>/stage<s>_overall.csv`,
+    `val_overall.csv`; folder "policy" for MJX, "policy-mujoco" for native MuJoCo).
     """
+    from exojax.eval.protocol import stage_prefix
+
     rows = None
     if isinstance(result, dict):
         stages = result.get("stages") if isinstance(result.get("stages"), dict) else result
-        for key in (stage, str(stage), f"stage{stage}"):
+        for key in (stage, str(stage), stage_prefix(stage)):
             part = stages.get(key)
             if isinstance(part, dict) and isinstance(part.get("overall"), list):
                 rows = part["overall"]
                 break
     if rows is None:
-        path = member_dir / "eval" / folder / f"stage{stage}_overall.csv"
+        path = member_dir / "eval" / folder / f"{stage_prefix(stage)}_overall.csv"
         if not path.is_file():
             return None
         from exojax.pipeline.runs import read_csv
@@ -151,7 +155,7 @@ def eval_overall(result: Any, member_dir: Path, stage: int, folder: str = "polic
 
 
 def summarize(members: Sequence[dict[str, Any]], grid_names: Sequence[str]) -> list[dict[str, Any]]:
-    """Per grid point x source (train / stage1 / stage2) x joint: mean and SD (ddof 1) across seeds.
+    """Per grid point x source (train / stage1 / stage2 / val) x joint: mean and SD (ddof 1) across seeds.
 
     members: dicts with "point", "hparams" and "mae" = {source: {joint: MAE deg}}.
     """
@@ -234,7 +238,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run_sweep(out: Path, cfg: Any, seeds: list[int], grid: list[tuple[str, list[float]]],
-               members: list[dict[str, Any]], stages: tuple[int, ...], *, evaluate: bool, progress: str | None,
+               members: list[dict[str, Any]], stages: tuple[int | str, ...], *, evaluate: bool, progress: str | None,
                ensemble: bool = False) -> int:
     import jax
     import numpy as np
@@ -243,6 +247,7 @@ def _run_sweep(out: Path, cfg: Any, seeds: list[int], grid: list[tuple[str, list
     from exojax.experiment import make_env, save_resolved, tracked_joints
     from exojax.pipeline import metrics as mlib
     from exojax.pipeline import policy_io, runs
+    from exojax.eval.protocol import stage_prefix
     from exojax.pipeline.export import load_evaluate_run
     from exojax.pipeline.trainer import Progress, RunLog, compile_chunk, plan
 
@@ -333,7 +338,7 @@ def _run_sweep(out: Path, cfg: Any, seeds: list[int], grid: list[tuple[str, list
                 if ov is None:
                     log(f"member {i}: no stage {s} overall table found in evaluate_run's result or {d / 'eval'}")
                 else:
-                    mae[f"stage{s}"] = ov
+                    mae[stage_prefix(s)] = ov
             log(f"evaluated member {i} (seed {mem['seed']}, {mem['hparams']})")
         results.append({**mem, "mae": mae, "final_return": last.get("episode_return", math.nan)})
 
@@ -360,9 +365,10 @@ def _run_sweep(out: Path, cfg: Any, seeds: list[int], grid: list[tuple[str, list
     return 0
 
 
-def _ensemble_rows(out: Path, dirs: list[Path], stages: tuple[int, ...], evaluate_run: Any, names: Sequence[str],
+def _ensemble_rows(out: Path, dirs: list[Path], stages: tuple[int | str, ...], evaluate_run: Any, names: Sequence[str],
                    log: Any) -> list[dict[str, Any]]:
     """Combine the members into out/ensemble, evaluate it; its summary rows (source ensemble_stage<s>)."""
+    from exojax.eval.protocol import stage_prefix
     from exojax.pipeline import ensemble as ensemble_lib
 
     folder = out / "ensemble"
@@ -375,7 +381,8 @@ def _ensemble_rows(out: Path, dirs: list[Path], stages: tuple[int, ...], evaluat
     for s in stages:
         ov = eval_overall(res, folder, s)
         for j, v in (ov or {}).items():
-            rows.append({**{k: "all" for k in names}, "source": f"ensemble_stage{s}", "joint": j, "seeds": len(dirs),
+            rows.append({**{k: "all" for k in names}, "source": f"ensemble_{stage_prefix(s)}", "joint": j,
+                         "seeds": len(dirs),
                          "mae_deg_mean": v, "mae_deg_sd": math.nan})
         log(f"evaluated the ensemble, stage {s}: " + ", ".join(f"{j} {v:.2f}" for j, v in (ov or {}).items()))
     return rows
