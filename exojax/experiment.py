@@ -67,10 +67,34 @@ class TrainConfig:
     # default.toml's run (3 checkpoints, Stage 1 / 2): the target actor tracked better on
     # hip and knee at every checkpoint, e.g. Stage 1 hip 0.54 vs 0.72 deg at the end.
     export_actor: Literal["online", "target"] = "online"
+    # Validation during training (0 = off). Every `eval_every` env steps (at the end of the first
+    # chunk that reaches each multiple, and at the end of training) the actor `export_actor`
+    # names runs a small fixed protocol: the validation set (eval.validation_set) with Stage 2's
+    # protocol and eval.seed, `eval_scales` x `eval_repetitions` episodes per pattern. Its MAE per
+    # joint goes to metrics.csv (val_mae_<joint>_deg) and val_curve.png; the training itself
+    # (its random streams, parameters and metrics) is the same as without it.
+    eval_every: int = 0
+    eval_scales: tuple[float, ...] = (0.6, 0.9, 1.2)
+    eval_repetitions: int = 1
+    # The exported policy: the actor at the end of training ("last"), or the one of the
+    # evaluation with the lowest mean validation MAE over the tracked joints ("best", kept in
+    # memory and in checkpoints, so no re-run is needed; needs eval_every > 0).
+    export: Literal["last", "best"] = "last"
 
     def __post_init__(self) -> None:
         if self.export_actor not in ("online", "target"):
             raise ValueError(f"train.export_actor = {self.export_actor!r}: must be online or target")
+        if self.export not in ("last", "best"):
+            raise ValueError(f"train.export = {self.export!r}: must be last or best")
+        if not self.eval_every >= 0:
+            raise ValueError(f"train.eval_every = {self.eval_every}: must be >= 0 (0 = no validation during training)")
+        if self.export == "best" and self.eval_every == 0:
+            raise ValueError("train.export = \"best\" needs train.eval_every > 0 (the best is chosen on the "
+                             "validation runs during training)")
+        if not self.eval_scales or any(not 0.0 < s <= 2.0 for s in self.eval_scales):
+            raise ValueError(f"train.eval_scales = {list(self.eval_scales)}: need at least one scale, each in (0, 2]")
+        if not self.eval_repetitions >= 1:
+            raise ValueError(f"train.eval_repetitions = {self.eval_repetitions}: must be >= 1")
         for name in ("num_env_steps", "chunk_iterations", "checkpoint_every", "keep_checkpoints"):
             v = getattr(self, name)
             if not v >= 1:

@@ -190,16 +190,32 @@ def actor_forward(params: dict, obs: jax.Array) -> jax.Array:
     return action
 
 
-def policy(env, folder: str | Path) -> Controller:
-    """The exported policy in `folder`, checked against the env's observation layout."""
-    params, pol = policy_params(folder)
+def policy_fn(params: dict, obs: jax.Array, state: Any) -> jax.Array:
+    """The `policy` controller's function (params from `policy_params` / `policy_of`)."""
+    return actor_forward(params, obs)
+
+
+def _check_policy(env, pol: np_policy.Policy | np_policy.Ensemble, where: str) -> None:
     if pol.obs_size != env.observation_size or pol.action_size != env.action_size:
-        raise ValueError(f"{folder}: policy maps {pol.obs_size} -> {pol.action_size}, the env has "
+        raise ValueError(f"{where}: policy maps {pol.obs_size} -> {pol.action_size}, the env has "
                          f"{env.observation_size} observations and {env.action_size} actions")
     layout = pol.observation_layout
     if layout is not None and [e["name"] for e in layout] != [e["name"] for e in env.observation_layout]:
-        raise ValueError(f"{folder}/manifest.json: observation_layout differs from the env's layout")
-    return Controller("policy", lambda p, obs, state: actor_forward(p, obs), params)
+        raise ValueError(f"{where}/manifest.json: observation_layout differs from the env's layout")
+
+
+def policy(env, folder: str | Path) -> Controller:
+    """The exported policy in `folder`, checked against the env's observation layout."""
+    params, pol = policy_params(folder)
+    _check_policy(env, pol, str(folder))
+    return Controller("policy", policy_fn, params)
+
+
+def policy_of(env, pol: np_policy.Policy, where: str = "policy") -> Controller:
+    """The `policy` controller of a policy held in memory (`exojax.policy.Policy(manifest, arrays)`,
+    e.g. the actor of a training run between chunks), checked as `policy` checks a folder."""
+    _check_policy(env, pol, where)
+    return Controller("policy", policy_fn, _member_params(pol))
 
 
 def env_config_for(name: str, config: env_config.EnvConfig) -> env_config.EnvConfig:

@@ -1,6 +1,8 @@
 """PNG figures of an evaluation (matplotlib, Agg backend), in the spirit of the paper's Figs 6-13.
 
 - `training_reward`: mean episode return per chunk over training (from DIR/metrics.csv).
+- `validation_curve`: validation MAE per joint during training (`train.eval_every`), against
+  env steps and against training wall time.
 - `tracking`: desired vs tracked angle over the gait cycle, one row per pattern (speed
   class), one column per joint, a few desired scales (Figs 7, 11).
 - `boxplots`: per-episode MAE per joint grouped by speed class, baseline subject, desired
@@ -25,6 +27,44 @@ def _plt():
     import matplotlib.pyplot as plt
 
     return plt
+
+
+def validation_curve(rows, joints, out: Path, *, chosen_env_steps: int | None = None) -> Path | None:
+    """Validation MAE per joint vs env steps (left) and vs training wall time (right) from metrics rows
+    (dicts with env_steps, elapsed_s, val_mae_<joint>_deg); None when no row holds an evaluation.
+
+    chosen_env_steps: the exported (best) evaluation, marked on the left panel.
+    """
+    def num(v):
+        try:
+            return float(v)
+        except (TypeError, ValueError):
+            return math.nan
+
+    keys = [f"val_mae_{j}_deg" for j in joints]
+    pts = [r for r in rows if all(math.isfinite(num(r.get(k))) for k in keys)]
+    if not pts:
+        return None
+    plt = _plt()
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6), sharey=True)
+    for ax, x_key, label in ((axes[0], "env_steps", "env steps"),
+                             (axes[1], "elapsed_s", "training wall time (s; compile and evaluation excluded)")):
+        x = np.asarray([num(r.get(x_key)) for r in pts])
+        for j, k in zip(joints, keys):
+            ax.plot(x, [num(r[k]) for r in pts], marker="o", ms=3, lw=1.2,
+                    label=JOINT_TITLES.get(j, j.replace("_other", " (other leg)")))
+        ax.set_xlabel(label)
+        ax.grid(alpha=0.3)
+    if chosen_env_steps is not None:
+        axes[0].axvline(chosen_env_steps, color="k", lw=0.8, ls="--", label="exported (best)")
+    axes[0].set_ylabel("validation MAE (deg)")
+    axes[0].legend(fontsize=8)
+    fig.suptitle("Validation MAE during training (mean over the validation episodes)")
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
 
 
 def training_reward(metrics_csv: Path, out: Path) -> Path | None:

@@ -3,8 +3,8 @@
 Every episode: `env.reset_to(spec, key)` then a `lax.scan` over the longest episode of the
 batch; each episode stops counting after its own end (time limit or failure) and its state
 is frozen there (no auto-reset), so the scan length only costs compute, never changes a
-number. Episodes run as `pmap` over the local devices of `vmap` over a batch; the protocol
-is cut into equal batches (the last one padded with repeats of its final episode, then
+number. Episodes run as `pmap` over the local devices of `vmap` over a batch (`Rollout`, built
+once and callable with any controller params); the protocol is cut into equal batches (the last one padded with repeats of its final episode, then
 dropped), so one program serves every batch. Episode i's reset noise comes from
 `fold_in(PRNGKey(seed), i)`: results do not depend on the batch size or device count.
 
@@ -158,6 +158,67 @@ def _summarise(acc: dict[str, np.ndarray], joints: tuple[str, ...]) -> dict[str,
     return out
 
 
+class Rollout:
+    """The batched rollout of a fixed set of episodes, prepared once and run with any controller params.
+
+    One `pmap` of `vmap` of the episode, built here and kept: every call with same-shaped
+    params reuses the compiled program (the training-time validation calls it after every
+    evaluation point with the actor of the moment). `trace_count` says how often the
+    episode was traced (1 after any number of calls with same-shaped params).
+    """
+
+    def __init__(self, env, controller_fn: Callable, specs: EpisodeSpec, *, seed: int, batch_size: int = 200,
+                 params_per_episode: bool = False, devices: list | None = None, length: int | None = None,
+                 key_index: np.ndarray | None = None) -> None:
+        n = int(np.shape(specs.desired_index)[0])
+        if n == 0:
+            raise ValueError("no episodes to run")
+        devices = list(devices) if devices is not None else jax.local_devices()
+        self.n, self.n_dev, self.specs = n, len(devices), specs
+        if length is None:
+            length = int(np.max(np.asarray(env.episode_lengths)[np.asarray(specs.desired_index)]))
+        self.per_dev = -(-min(batch_size, n) // self.n_dev)
+        self.batch = self.per_dev * self.n_dev
+        self.joints = tracked_names(env)
+        self.params_per_episode = params_per_episode
+        self._traces = [0]
+
+        def counted(params, obs, state):
+            self._traces[0] += 1  # Python side effect: runs once per trace, never per step
+            return controller_fn(params, obs, state)
+
+        episode = make_episode_fn(env, counted, length)
+        p_axis = 0 if params_per_episode else None
+        self._fn = jax.pmap(jax.vmap(episode, in_axes=(p_axis, 0, 0)), in_axes=(p_axis, 0, 0), devices=devices)
+        key_index = np.arange(n) if key_index is None else np.asarray(key_index)
+        self.keys = np.asarray(episode_keys(seed, int(key_index.max()) + 1))[key_index]
+
+    @property
+    def trace_count(self) -> int:
+        """Traces of the episode function so far."""
+        return self._traces[0]
+
+    def __call__(self, params: Any, progress: Callable[[int, int], None] | None = None) -> RolloutResult:
+        """Every episode with controller `params` (a leading episode axis with `params_per_episode`)."""
+        n, batch = self.n, self.batch
+        chunks = []
+        for start in range(0, n, batch):
+            idx = np.arange(start, start + batch)
+            idx = np.minimum(idx, n - 1)  # pad the last batch with repeats, dropped below
+            shard = lambda x: np.asarray(x)[idx].reshape((self.n_dev, self.per_dev) + np.shape(x)[1:])  # noqa: E731
+            p = jax.tree_util.tree_map(shard, params) if self.params_per_episode else params
+            out = self._fn(p, jax.tree_util.tree_map(shard, self.specs), shard(self.keys))
+            out = jax.tree_util.tree_map(lambda x: np.asarray(x).reshape((batch,) + x.shape[2:]), out)
+            take = min(batch, n - start)
+            chunks.append(jax.tree_util.tree_map(lambda x: x[:take], out))
+            if progress is not None:
+                progress(start + take, n)
+        acc, ang, goal, exo = jax.tree_util.tree_map(lambda *xs: np.concatenate(xs), *chunks)
+        acc = {k: np.asarray(v, np.float64) for k, v in acc.items()}
+        return RolloutResult(metrics=_summarise(acc, self.joints), angle_deg=ang, goal_deg=goal, exo_torque=exo,
+                             joint_names=self.joints)
+
+
 def run_specs(env, controller: Controller, specs: EpisodeSpec, *, seed: int, batch_size: int = 200,
               params_per_episode: bool = False, devices: list | None = None,
               length: int | None = None, params: Any = None,
@@ -169,40 +230,11 @@ def run_specs(env, controller: Controller, specs: EpisodeSpec, *, seed: int, bat
     leading episode axis (a gain search), otherwise all episodes share them. `key_index`:
     episode e resets with key fold_in(PRNGKey(seed), key_index[e]) (default e), so repeats of
     one episode under several controllers can start from the same state. `progress(done, n)`
-    is called after every batch.
+    is called after every batch. (`Rollout` keeps the program for repeated calls.)
     """
-    n = int(np.shape(specs.desired_index)[0])
-    if n == 0:
-        raise ValueError("no episodes to run")
-    devices = list(devices) if devices is not None else jax.local_devices()
-    n_dev = len(devices)
-    if length is None:
-        length = int(np.max(np.asarray(env.episode_lengths)[np.asarray(specs.desired_index)]))
-    per_dev = -(-min(batch_size, n) // n_dev)
-    batch = per_dev * n_dev
-    joints = tracked_names(env)
-    episode = make_episode_fn(env, controller.fn, length)
-    p_axis = 0 if params_per_episode else None
-    fn = jax.pmap(jax.vmap(episode, in_axes=(p_axis, 0, 0)), in_axes=(p_axis, 0, 0), devices=devices)
-    key_index = np.arange(n) if key_index is None else np.asarray(key_index)
-    keys = np.asarray(episode_keys(seed, int(key_index.max()) + 1))[key_index]
-    params = controller.params if params is None else params
-    chunks = []
-    for start in range(0, n, batch):
-        idx = np.arange(start, start + batch)
-        idx = np.minimum(idx, n - 1)  # pad the last batch with repeats, dropped below
-        shard = lambda x: np.asarray(x)[idx].reshape((n_dev, per_dev) + np.shape(x)[1:])  # noqa: E731
-        p = jax.tree_util.tree_map(shard, params) if params_per_episode else params
-        out = fn(p, jax.tree_util.tree_map(shard, specs), shard(keys))
-        out = jax.tree_util.tree_map(lambda x: np.asarray(x).reshape((batch,) + x.shape[2:]), out)
-        take = min(batch, n - start)
-        chunks.append(jax.tree_util.tree_map(lambda x: x[:take], out))
-        if progress is not None:
-            progress(start + take, n)
-    acc, ang, goal, exo = jax.tree_util.tree_map(lambda *xs: np.concatenate(xs), *chunks)
-    acc = {k: np.asarray(v, np.float64) for k, v in acc.items()}
-    return RolloutResult(metrics=_summarise(acc, joints), angle_deg=ang, goal_deg=goal, exo_torque=exo,
-                         joint_names=joints)
+    rollout = Rollout(env, controller.fn, specs, seed=seed, batch_size=batch_size,
+                      params_per_episode=params_per_episode, devices=devices, length=length, key_index=key_index)
+    return rollout(controller.params if params is None else params, progress)
 
 
 def run_protocol(env, protocol: Protocol, controller: Controller, *, seed: int, batch_size: int = 200,

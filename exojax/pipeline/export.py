@@ -54,10 +54,13 @@ def run(args: argparse.Namespace) -> int:
         print(f"note: {run_dir} was trained with exojax {cfg.exojax_version}, this is {__version__}",
               file=sys.stderr)
     env = make_env(cfg.env)
-    params, step, env_steps = policy_io.restore_params(cfg, env, run_dir / runs.CHECKPOINTS)
+    # train.export = "best": the best params kept in the newest checkpoint, else its own
+    params, step, env_steps, selected = policy_io.restore_export(cfg, env, run_dir / runs.CHECKPOINTS)
     folder = args.out if args.out is not None else run_dir / runs.POLICY
-    folder, what = policy_io.export_safely(params, cfg, env, folder, step=step, env_steps=env_steps, force=args.force)
-    print(f"policy {what}: {folder} (checkpoint iteration {step}, {env_steps:,d} env steps)")
+    folder, what = policy_io.export_safely(params, cfg, env, folder, step=step, env_steps=env_steps, force=args.force,
+                                           selected=selected)
+    best = " (the best validation)" if selected else ""
+    print(f"policy {what}: {folder} (checkpoint iteration {step}{best}, {env_steps:,d} env steps)")
     if args.engine is not None:
         evaluate_run = load_evaluate_run()
         if evaluate_run is None:

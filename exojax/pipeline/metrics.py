@@ -9,6 +9,11 @@ mae_<joint>_deg for each tracked joint, terminations (physics failures), critic_
 actor_loss, q_mean, utd, env_steps_per_s, updates_per_s, wall_s (this chunk, compile
 excluded), elapsed_s (training wall time so far, this session and those before it),
 compile_s (only in the first row of a session: compiling the chunk, kept out of wall_s).
+
+With train.eval_every > 0, after those: val_mae_<joint>_deg (validation protocol, mean over
+its episodes of the per-episode MAE), val_mae_mean_deg (their mean over the joints, what
+train.export = "best" minimises) and val_wall_s (the evaluation's wall time, not in
+wall_s / elapsed_s); empty on rows without an evaluation.
 """
 
 from __future__ import annotations
@@ -23,9 +28,15 @@ TAIL = ("terminations", "critic_loss", "actor_loss", "q_mean", "utd", "env_steps
 INT_COLUMNS = ("chunk", "env_steps", "iteration", "updates", "episodes", "episodes_total", "terminations")
 
 
-def columns(joints: Sequence[str]) -> list[str]:
-    """The metrics.csv header for these tracked joints (hip, knee, ankle [, <joint>_other])."""
-    return [*HEAD, *(f"mae_{j}_deg" for j in joints), *TAIL]
+def columns(joints: Sequence[str], validation: bool = False) -> list[str]:
+    """The metrics.csv header for these tracked joints (hip, knee, ankle [, <joint>_other]); with the
+    validation columns when the run evaluates during training."""
+    return [*HEAD, *(f"mae_{j}_deg" for j in joints), *TAIL, *(val_columns(joints) if validation else ())]
+
+
+def val_columns(joints: Sequence[str]) -> list[str]:
+    """The validation columns: val_mae_<joint>_deg per joint, val_mae_mean_deg, val_wall_s."""
+    return [*(f"val_mae_{j}_deg" for j in joints), "val_mae_mean_deg", "val_wall_s"]
 
 
 def _num(v: Any) -> float:

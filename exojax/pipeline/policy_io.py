@@ -21,8 +21,13 @@ from exojax.config import to_dict
 from exojax.experiment import ExperimentConfig, action_names, action_scales
 
 
-def manifest_extra(cfg: ExperimentConfig, env: Any, *, step: int, env_steps: int) -> dict[str, Any]:
-    """The env-side manifest fields of a run's policy (contract: observation_layout, action_names, ...)."""
+def manifest_extra(cfg: ExperimentConfig, env: Any, *, step: int, env_steps: int,
+                   selected: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The env-side manifest fields of a run's policy (contract: observation_layout, action_names, ...).
+
+    selected: how a `train.export = "best"` policy was chosen (export, val_mae_mean_deg), added to
+    the manifest's `checkpoint` entry.
+    """
     from exojax.sim.wrappers import residual_prior
 
     extra = {"prior": residual_prior(env, cfg.env.residual)} if cfg.env.residual.enabled else {}
@@ -43,22 +48,37 @@ def manifest_extra(cfg: ExperimentConfig, env: Any, *, step: int, env_steps: int
         "env": to_dict(cfg.env),
         "experiment": {"name": cfg.name, "seed": cfg.seed, "config_version": cfg.config_version,
                        "exojax_version": cfg.exojax_version},
-        "checkpoint": {"iteration": int(step), "env_steps": int(env_steps), "actor": cfg.train.export_actor},
+        "checkpoint": {"iteration": int(step), "env_steps": int(env_steps), "actor": cfg.train.export_actor,
+                       **(selected or {})},
     }
 
 
+def _export_kwargs(params: Any, cfg: ExperimentConfig, env: Any, step: int, env_steps: int,
+                   selected: dict[str, Any] | None) -> tuple[Any, dict[str, Any]]:
+    if cfg.train.export_actor == "target":  # the Polyak-averaged actor is the policy
+        params = params.replace(actor=params.target_actor)
+    scale, unit = action_scales(cfg.env)
+    return params, {"manifest_extra": manifest_extra(cfg, env, step=step, env_steps=env_steps, selected=selected),
+                    "action_scale": scale, "action_names": action_names(cfg.env), "action_unit": unit}
+
+
 def export_params(params: Any, cfg: ExperimentConfig, env: Any, folder: str | Path, *, step: int,
-                  env_steps: int) -> Path:
+                  env_steps: int, selected: dict[str, Any] | None = None) -> Path:
     """Write one member's unreplicated `ddpg.Params` as a policy folder (the actor `train.export_actor` names)."""
     from exojax.agents import ddpg
 
-    if cfg.train.export_actor == "target":
-        params = params.replace(actor=params.target_actor)
+    params, kwargs = _export_kwargs(params, cfg, env, step, env_steps, selected)
+    return ddpg.export_policy(params, cfg.agent, folder, **kwargs)
 
-    return ddpg.export_policy(params, cfg.agent, folder,
-                              manifest_extra=manifest_extra(cfg, env, step=step, env_steps=env_steps),
-                              action_scale=action_scales(cfg.env)[0], action_names=action_names(cfg.env),
-                              action_unit=action_scales(cfg.env)[1])
+
+def policy_of(params: Any, cfg: ExperimentConfig, env: Any, *, step: int, env_steps: int) -> Any:
+    """The policy `export_params` would write, in memory: an `exojax.policy.Policy` (no files)."""
+    from exojax import policy as np_policy
+    from exojax.agents.ddpg.export import policy_contents
+
+    params, kwargs = _export_kwargs(params, cfg, env, step, env_steps, None)
+    manifest, arrays = policy_contents(params, cfg.agent, **kwargs)
+    return np_policy.Policy(manifest, arrays)
 
 
 def same_export(a: str | Path, b: str | Path) -> bool:
@@ -76,7 +96,7 @@ def same_export(a: str | Path, b: str | Path) -> bool:
 
 
 def export_safely(params: Any, cfg: ExperimentConfig, env: Any, folder: str | Path, *, step: int, env_steps: int,
-                  force: bool = False) -> tuple[Path, str]:
+                  force: bool = False, selected: dict[str, Any] | None = None) -> tuple[Path, str]:
     """Export to `folder` without silently replacing a different export there.
 
     Returns (folder, what): "written" (new), "unchanged" (identical export already there) or
@@ -84,14 +104,14 @@ def export_safely(params: Any, cfg: ExperimentConfig, env: Any, folder: str | Pa
     """
     folder = Path(folder)
     if not folder.exists() or (folder.is_dir() and not any(folder.iterdir())):
-        export_params(params, cfg, env, folder, step=step, env_steps=env_steps)
+        export_params(params, cfg, env, folder, step=step, env_steps=env_steps, selected=selected)
         return folder, "written"
     if not folder.is_dir():
         raise FileExistsError(f"{folder} exists and is not a folder")
     folder.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=".policy-", dir=folder.parent))
     try:
-        export_params(params, cfg, env, tmp, step=step, env_steps=env_steps)
+        export_params(params, cfg, env, tmp, step=step, env_steps=env_steps, selected=selected)
         if same_export(tmp, folder):
             return folder, "unchanged"
         if not force:
@@ -128,3 +148,30 @@ def restore_params(cfg: ExperimentConfig, env: Any, checkpoint_dir: str | Path, 
     iteration = int(np.asarray(state.iteration).reshape(-1)[0])
     env_steps = int(np.asarray(state.env_steps).reshape(-1)[0])
     return ddpg.unreplicate(state.params), iteration, env_steps
+
+
+def restore_export(cfg: ExperimentConfig, env: Any, checkpoint_dir: str | Path
+                   ) -> tuple[Any, int, int, dict[str, Any] | None]:
+    """(params, iteration, env_steps, selected) of the policy a run exports from its newest checkpoint.
+
+    train.export = "last": that checkpoint's params (selected None); "best": the best params
+    kept in it (`exojax.pipeline.validation`), their iteration and env steps, and how they were
+    chosen (the `selected` entry of the manifest).
+    """
+    from exojax.agents.ddpg.checkpoint import load_extra, load_meta
+
+    params, iteration, env_steps = restore_params(cfg, env, checkpoint_dir)
+    if cfg.train.export != "best":
+        return params, iteration, env_steps, None
+    meta = load_meta(checkpoint_dir, iteration)
+    best = meta.get("extra", {}).get("best")
+    if best is None:
+        raise FileNotFoundError(f"checkpoint {Path(checkpoint_dir) / str(iteration)} holds no best parameters "
+                                "(train.export = \"best\"; no validation had run by then)")
+    best_params = load_extra(checkpoint_dir, iteration, "best", params)  # same structure as the last params
+    return best_params, int(best["iteration"]), int(best["env_steps"]), selection(best)
+
+
+def selection(best: dict[str, Any]) -> dict[str, Any]:
+    """The manifest's `checkpoint` entries of a best export: how it was chosen."""
+    return {"export": "best", "val_mae_mean_deg": float(best["val_mae_mean_deg"])}

@@ -254,7 +254,7 @@ def _run_sweep(out: Path, cfg: Any, seeds: list[int], grid: list[tuple[str, list
     log = RunLog(out / "sweep.log")
     names = [k for k, _ in grid]
     joints = tracked_joints(cfg.env)
-    columns = mlib.columns(joints)
+    columns = mlib.columns(joints, validation=cfg.train.eval_every > 0)
     save_resolved(cfg, out / "sweep.toml")
     member_cfgs, dirs = [], []
     for m in members:
@@ -285,10 +285,20 @@ def _run_sweep(out: Path, cfg: Any, seeds: list[int], grid: list[tuple[str, list
     chunk = ddpg.make_sweep_chunk(env, cfg.agent, n)
     fn, compile_s = compile_chunk(chunk, state)
     log(f"compiled: init {init_s:.1f} s, sweep chunk {compile_s:.1f} s (kept out of the steps/s figures)")
+    vals = None
+    if cfg.train.eval_every:  # one compiled validation program, run for every member's actor in turn
+        from exojax.eval.validation import Validator
+        from exojax.pipeline.validation import VAL_CURVE, TrainingValidation
+
+        validator = Validator(cfg)
+        vals = [TrainingValidation(mc, env, validator) for mc in member_cfgs]
+        log(f"validation every {cfg.train.eval_every:,d} env steps and at the end: {len(validator)} episodes per "
+            f"member; exported policies: {cfg.train.export}")
     prog = Progress(progress or cfg.train.progress, total_steps * len(members), 0, log)
     done, train_s, k_chunk = 0, 0.0, 0
     histories: list[list[dict[str, Any]]] = [[] for _ in members]
     while done < total_iters:
+        steps_before = done * cfg.agent.num_envs
         t1 = time.perf_counter()
         state, m = fn(state)
         host = {k: np.asarray(v)[0] for k, v in jax.device_get(m).items()}  # device 0: (members,)
@@ -296,12 +306,20 @@ def _run_sweep(out: Path, cfg: Any, seeds: list[int], grid: list[tuple[str, list
         done += n
         k_chunk += 1
         train_s += dt
+        evaluated = vals is not None and vals[0].due(steps_before, done * cfg.agent.num_envs,
+                                                      final=done >= total_iters)
         for i, d in enumerate(dirs):
             row = mlib.chunk_row({k: v[i] for k, v in host.items()}, joints, chunk=k_chunk, iterations=n,
                                  num_envs=cfg.agent.num_envs, updates_per_iteration=cfg.agent.updates_per_iteration,
                                  wall_s=dt, elapsed_s=train_s, compile_s=compile_s if k_chunk == 1 else None)
+            if evaluated:  # member i's params, as a single run's (host copy: the next chunk donates the state)
+                params = ddpg.unreplicate(jax.tree.map(lambda x: x[:, i], state.params))
+                row.update(vals[i].evaluate(params, iteration=done, env_steps=row["env_steps"]))
+                log(f"member {i}: " + vals[i].line(row), echo=prog.mode == "lines")
             histories[i].append(row)
             runs.append_csv(d / runs.METRICS, row, columns)
+            if evaluated:
+                vals[i].draw(histories[i], d / VAL_CURVE)
         ret = float(np.nanmean(host["episode/return"])) if np.isfinite(host["episode/return"]).any() else math.nan
         rate = n * cfg.agent.num_envs * len(members) / dt
         eta = train_s / k_chunk * ((total_iters - done) // n)
@@ -316,12 +334,17 @@ def _run_sweep(out: Path, cfg: Any, seeds: list[int], grid: list[tuple[str, list
     for i, (mc, d) in enumerate(zip(member_cfgs, dirs)):
         mstate = jax.tree.map(lambda x: x[:, i], state)  # (devices, ...) layout of a single run
         ddpg.save(d / runs.CHECKPOINTS, mstate, config=mc.agent, metrics=histories[i],
-                  keep=cfg.train.keep_checkpoints, save_buffer=cfg.train.save_buffer)
+                  keep=cfg.train.keep_checkpoints, save_buffer=cfg.train.save_buffer,
+                  **(vals[i].checkpoint_args() if vals is not None else {}))
         params = ddpg.unreplicate(mstate.params)
         env_steps = int(np.asarray(jax.device_get(mstate.env_steps)).reshape(-1)[0])
-        policy_io.export_params(params, mc, env, d / runs.POLICY, step=step, env_steps=env_steps)
+        mstep, selected, member_info = step, None, {}
+        if vals is not None:
+            params, mstep, env_steps, selected = vals[i].export_choice(params, step, env_steps)
+            member_info = {"export": vals[i].summary()} if vals[i].summary() is not None else {}
+        policy_io.export_params(params, mc, env, d / runs.POLICY, step=mstep, env_steps=env_steps, selected=selected)
         runs.write_run_json(d, {"exojax_version": mc.exojax_version, "jax_version": jax.__version__, "devices": n_dev,
-                                "status": "complete", "sweep": str(out), "member": i})
+                                "status": "complete", "sweep": str(out), "member": i, **member_info})
     log(f"exported {len(members)} policies to {out / 'members'}/<k>/policy")
 
     results: list[dict[str, Any]] = []

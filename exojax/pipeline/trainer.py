@@ -6,7 +6,9 @@ The chunk is compiled ahead of time (`lower().compile()`), so compile time is me
 reported apart from training time. A resumed session restores the whole TrainState from
 the newest checkpoint and continues with the same chunking: its final state is bitwise the
 state of an uninterrupted run (replay buffer included; with train.save_buffer = false the
-buffer restarts empty and the resumed run differs).
+buffer restarts empty and the resumed run differs). With train.eval_every the validation
+protocol runs between chunks (`exojax.pipeline.validation`); it changes nothing in the
+training, and the best params of train.export = "best" are kept in the checkpoints.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from exojax.experiment import ExperimentConfig, make_env, save_resolved, tracked
 from exojax.pipeline import metrics as mlib
 from exojax.pipeline import policy_io
 from exojax.pipeline import runs
+from exojax.pipeline.validation import VAL_CURVE
 
 
 class _CurrentStderr:
@@ -156,7 +159,8 @@ def run_session(run_dir: Path, cfg: ExperimentConfig, *, resume: bool, require_c
     resume: continue from the newest checkpoint if there is one (require_checkpoint: refuse
     when there is none). stop_after: end this session after that many chunks (checkpointed;
     continue with resume). Writes config.toml, run.json, metrics.csv, train.log,
-    checkpoints/ and, when training is complete, policy/.
+    checkpoints/ and, when training is complete, policy/ (with train.eval_every also the
+    val_* columns of metrics.csv and val_curve.png).
     """
     import jax
     import numpy as np
@@ -168,7 +172,7 @@ def run_session(run_dir: Path, cfg: ExperimentConfig, *, resume: bool, require_c
     ckdir = run_dir / runs.CHECKPOINTS
     log = RunLog(run_dir / runs.LOG, stream)
     joints = tracked_joints(cfg.env)
-    columns = mlib.columns(joints)
+    columns = mlib.columns(joints, validation=cfg.train.eval_every > 0)
     n_dev = jax.device_count()
     info = runs.read_run_json(run_dir)
     if resume and info.get("devices") not in (None, n_dev):
@@ -201,6 +205,12 @@ def run_session(run_dir: Path, cfg: ExperimentConfig, *, resume: bool, require_c
     state = ddpg.init(env, cfg.agent, cfg.seed)
     jax.block_until_ready(state)
     init_s = time.perf_counter() - t0
+    val = None
+    if cfg.train.eval_every:
+        from exojax.eval.validation import Validator
+        from exojax.pipeline.validation import TrainingValidation
+
+        val = TrainingValidation(cfg, env, Validator(cfg))
     rows: list[dict[str, Any]] = []
     if have_ckpt:
         state, meta = ddpg.restore(ckdir, state, warn=log)
@@ -214,6 +224,8 @@ def run_session(run_dir: Path, cfg: ExperimentConfig, *, resume: bool, require_c
             log("note: the checkpoint has no replay buffer (train.save_buffer = false): the resumed run "
                 "refills it and will not match an uninterrupted run exactly")
         rows = [dict(r) for r in meta.get("metrics", [])]
+        if val is not None:
+            val.restore(ckdir, step, meta, ddpg.unreplicate(state.params))
         log(f"resumed from checkpoint {ckdir / str(step)} (env step {rows[-1]['env_steps'] if rows else 0:,d})")
     runs.write_csv(run_dir / runs.METRICS, rows, columns)  # drops rows after the checkpoint
     done_iters = int(np.asarray(jax.device_get(state.iteration)).reshape(-1)[0])
@@ -224,6 +236,9 @@ def run_session(run_dir: Path, cfg: ExperimentConfig, *, resume: bool, require_c
         log(f"compiled: env reset + init {init_s:.1f} s, train chunk ({n} iterations x {cfg.agent.num_envs} envs, "
             f"{cfg.agent.updates_per_iteration} updates each) {compile_s:.1f} s; compile time is kept out of the "
             "steps/s figures")
+        if val is not None:
+            log(f"validation every {cfg.train.eval_every:,d} env steps and at the end: {len(val.validator)} episodes "
+                f"of {cfg.eval.validation_set} (compiled at the first one); exported policy: {cfg.train.export}")
     else:  # nothing left to train (a finished run continued): no chunk to compile
         fn, compile_s = None, 0.0
         log(f"training already complete ({total_steps:,d} env steps)")
@@ -232,6 +247,7 @@ def run_session(run_dir: Path, cfg: ExperimentConfig, *, resume: bool, require_c
     first_row = True
     try:
         while done_iters < total_iters and (stop_after is None or chunks_run < stop_after):
+            steps_before = done_iters * cfg.agent.num_envs
             t1 = time.perf_counter()
             state, m = fn(state)
             hm = ddpg.host_metrics(m)  # blocks until the chunk is done
@@ -244,15 +260,23 @@ def run_session(run_dir: Path, cfg: ExperimentConfig, *, resume: bool, require_c
                                  updates_per_iteration=cfg.agent.updates_per_iteration, wall_s=dt,
                                  elapsed_s=elapsed_before + train_s, compile_s=compile_s if first_row else None)
             first_row = False
+            evaluated = val is not None and val.due(steps_before, done_iters * cfg.agent.num_envs,
+                                                    final=done_iters >= total_iters)
+            if evaluated:  # host copy of the params: the next chunk donates the state
+                row.update(val.evaluate(ddpg.unreplicate(state.params), iteration=done_iters,
+                                        env_steps=row["env_steps"]))
             rows.append(row)
             runs.append_csv(run_dir / runs.METRICS, row, columns)
             eta = train_s / chunks_run * ((total_iters - done_iters) // n)
             prog.update(n * cfg.agent.num_envs, mlib.progress_line(row, joints, total_steps, eta),
                         f"{row['env_steps_per_s']:,.0f} steps/s return {row['episode_return']:.1f}")
+            if evaluated:
+                log(val.line(row), echo=prog.mode == "lines")
+                val.draw(rows, run_dir / VAL_CURVE)
             last = done_iters >= total_iters or (stop_after is not None and chunks_run >= stop_after)
             if chunk_no % cfg.train.checkpoint_every == 0 or last:
                 ddpg.save(ckdir, state, config=cfg.agent, metrics=rows, keep=cfg.train.keep_checkpoints,
-                          save_buffer=cfg.train.save_buffer)
+                          save_buffer=cfg.train.save_buffer, **(val.checkpoint_args() if val is not None else {}))
     except KeyboardInterrupt:
         prog.close()
         latest = ddpg.latest_step(ckdir)
@@ -269,9 +293,15 @@ def run_session(run_dir: Path, cfg: ExperimentConfig, *, resume: bool, require_c
     if complete:
         params = ddpg.unreplicate(state.params)
         env_steps = int(np.asarray(jax.device_get(state.env_steps)).reshape(-1)[0])
-        folder, what = policy_io.export_safely(params, cfg, env, run_dir / runs.POLICY, step=done_iters,
-                                               env_steps=env_steps)
-        log(f"policy {what}: {folder} (actor.npz + manifest.json)")
+        step, selected = done_iters, None
+        if val is not None:
+            params, step, env_steps, selected = val.export_choice(params, done_iters, env_steps)
+            if val.summary() is not None:
+                info["export"] = val.summary()
+        folder, what = policy_io.export_safely(params, cfg, env, run_dir / runs.POLICY, step=step,
+                                               env_steps=env_steps, selected=selected)
+        chosen = f", the best validation at env step {env_steps:,d}" if selected else ""
+        log(f"policy {what}: {folder} (actor.npz + manifest.json{chosen})")
     else:
         log(f"stopped after {chunks_run} chunks (checkpointed); continue with `exojax train --resume {run_dir}`")
     _finish(run_dir, info, "complete" if complete else "stopped", compile_s, init_s, train_s)

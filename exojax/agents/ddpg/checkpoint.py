@@ -1,5 +1,7 @@
 """Orbax checkpoints of the whole `TrainState` (networks, targets, optimiser states,
-normaliser, keys, counters, env state, replay buffer unless opted out) plus JSON metadata.
+normaliser, keys, counters, env state, replay buffer unless opted out) plus JSON metadata,
+and optional named extra pytrees beside the state (e.g. the best parameters so far of a run
+that exports its best checkpoint: `save(..., extras=)`, `load_extra`).
 
 Leaves are saved as host numpy arrays keyed by their flattening order and restored into a
 template state of the same structure (`init` with the same env, config and devices), so
@@ -57,17 +59,25 @@ def latest_step(directory: str | Path) -> int | None:
 
 
 def save(directory: str | Path, state: TrainState, *, config: Any = None, metrics: list[dict[str, Any]] | None = None,
-         keep: int = 3, save_buffer: bool = True) -> Path:
-    """Save `state` under its iteration count; returns the step folder."""
+         keep: int = 3, save_buffer: bool = True, extras: dict[str, Any] | None = None,
+         extra_meta: dict[str, Any] | None = None) -> Path:
+    """Save `state` under its iteration count; returns the step folder.
+
+    extras: named pytrees of arrays saved beside the state (read back with `load_extra`);
+    extra_meta: JSON-able values kept in the metadata under "extra".
+    """
     d = _dir(directory)
     step = int(np.asarray(jax.device_get(state.iteration)).reshape(-1)[0])
     main = _leaves(state.replace(buffer=None))
     items: dict[str, Any] = {"state": ocp.args.StandardSave(main)}
     if save_buffer:
         items["buffer"] = ocp.args.StandardSave(_leaves(state.buffer))
+    for name, tree in (extras or {}).items():
+        items[f"extra_{name}"] = ocp.args.StandardSave(_leaves(tree))
     meta = {"format": "exojax-ddpg-checkpoint", "version": 1, "step": step, "has_buffer": save_buffer,
             "config": to_dict(config) if config is not None else None,
-            "metrics": [{k: _jsonable(v) for k, v in row.items()} for row in (metrics or [])]}
+            "metrics": [{k: _jsonable(v) for k, v in row.items()} for row in (metrics or [])],
+            "extras": sorted(extras or {}), "extra": {k: _jsonable(v) for k, v in (extra_meta or {}).items()}}
     items["meta"] = ocp.args.JsonSave(meta)
     mgr = _manager(d, keep=keep, create=True)
     mgr.save(step, args=ocp.args.Composite(**items), force=True)
@@ -231,6 +241,47 @@ def _fill(template: Any, saved: dict[str, Any], where: Path, part: str) -> Any:
             raise ValueError(f"checkpoint {where}: {part} array {i} is {v.dtype}{list(v.shape)}, expected "
                              f"{t.dtype}{list(t.shape)} (different config or device count?)")
         out.append(jax.device_put(v, t.sharding))
+    return jax.tree.unflatten(treedef, out)
+
+
+def load_extra(directory: str | Path, step: int, name: str, template: Any) -> Any:
+    """The extra pytree `name` saved with checkpoint `step`, as host numpy arrays in `template`'s structure.
+
+    Raises FileNotFoundError when that checkpoint has no such extra, ValueError naming the
+    folder when it does not fit `template` or is unreadable.
+    """
+    d = _dir(directory)
+    where = d / str(step)
+    with _quiet_orbax():
+        mgr = _manager(d)
+        try:
+            meta = mgr.restore(step, args=ocp.args.Composite(meta=ocp.args.JsonRestore()))["meta"]
+            if name not in meta.get("extras", []):
+                raise FileNotFoundError(f"checkpoint {where} holds no {name!r} (extras: {meta.get('extras', [])})")
+            item = f"extra_{name}"
+            saved = mgr.restore(step, args=ocp.args.Composite(**{item: ocp.args.StandardRestore()}))[item]
+        except FileNotFoundError:
+            raise
+        except Exception as err:  # orbax raises many types for damaged files
+            raise ValueError(f"checkpoint {where}: {name!r} is unreadable ({type(err).__name__}: "
+                             f"{_first_line(err)})") from None
+        finally:
+            mgr.close()
+    # template leaves: arrays or jax.ShapeDtypeStruct (anything with shape and dtype)
+    leaves, treedef = jax.tree.flatten(template)
+    spec = [(tuple(t.shape), np.dtype(t.dtype)) for t in leaves]
+    if sorted(saved) != [f"{i:05d}" for i, (shape, _) in enumerate(spec) if np.prod(shape) > 0]:
+        raise ValueError(f"checkpoint {where}: {name!r} has {len(saved)} arrays, expected {len(leaves)}")
+    out = []
+    for i, (shape, dtype) in enumerate(spec):
+        if np.prod(shape) == 0:
+            out.append(np.zeros(shape, dtype))
+            continue
+        v = np.asarray(saved[f"{i:05d}"])
+        if v.shape != shape or v.dtype != dtype:
+            raise ValueError(f"checkpoint {where}: {name!r} array {i} is {v.dtype}{list(v.shape)}, expected "
+                             f"{dtype}{list(shape)}")
+        out.append(v)
     return jax.tree.unflatten(treedef, out)
 
 

@@ -25,13 +25,11 @@ VERSION = 1
 _RESERVED = ("format", "version", "network", "obs_normalization", "action")
 
 
-def export_policy(params: Any, config: Config, folder: str | Path, *, manifest_extra: dict[str, Any] | None = None,
-                  action_scale: float | Sequence[float] = 1.0, action_names: Sequence[str] | None = None,
-                  action_unit: str = "") -> Path:
-    """Write the deterministic actor of `params` (Params or TrainResult) to `folder`; returns it.
-
-    action_scale: physical value of action +1 per action (e.g. 220.0 N m per exo joint).
-    """
+def policy_contents(params: Any, config: Config, *, manifest_extra: dict[str, Any] | None = None,
+                    action_scale: float | Sequence[float] = 1.0, action_names: Sequence[str] | None = None,
+                    action_unit: str = "") -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """(manifest, arrays) of the deterministic actor of `params` (Params or TrainResult): what
+    `export_policy` writes, in memory (`exojax.policy.Policy(manifest, arrays)` runs it)."""
     params = getattr(params, "params", params)
     if not isinstance(params, Params):
         raise TypeError(f"export_policy needs Params or a TrainResult, got {type(params).__name__}")
@@ -71,6 +69,18 @@ def export_policy(params: Any, config: Config, folder: str | Path, *, manifest_e
         if k in _RESERVED:
             raise ValueError(f"manifest_extra key {k!r} collides with a manifest field ({', '.join(_RESERVED)})")
         manifest[k] = v
+    return manifest, arrays
+
+
+def export_policy(params: Any, config: Config, folder: str | Path, *, manifest_extra: dict[str, Any] | None = None,
+                  action_scale: float | Sequence[float] = 1.0, action_names: Sequence[str] | None = None,
+                  action_unit: str = "") -> Path:
+    """Write the deterministic actor of `params` (Params or TrainResult) to `folder`; returns it.
+
+    action_scale: physical value of action +1 per action (e.g. 220.0 N m per exo joint).
+    """
+    manifest, arrays = policy_contents(params, config, manifest_extra=manifest_extra, action_scale=action_scale,
+                                       action_names=action_names, action_unit=action_unit)
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     np.savez(folder / "actor.npz", **arrays)
