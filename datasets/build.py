@@ -54,7 +54,8 @@ SPEEDS = tuple(f"T0{k}" for k in range(1, 9))
 # classes (spreadsheet column label -> pattern name suffix); children, labelled as such.
 SCHWARTZ_CLASSES = (("Very Slow", "very_slow"), ("Slow", "slow"), ("Free", "free"), ("Fast", "fast"),
                     ("Very Fast", "very_fast"))
-SCHWARTZ_ROWS = (("Hip Flex/Extension", "hip"), ("Knee Flex/Extension", "knee"), ("Ankle Dorsi/Plantarflexion", "ankle"))
+SCHWARTZ_ROWS = (("Hip Flex/Extension", "hip"), ("Knee Flex/Extension", "knee"),
+                 ("Ankle Dorsi/Plantarflexion", "ankle"))
 PINZONE_CENTRES = (("centreOne", "centre1"), ("centreTwo", "centre2"))
 SCONE_TITLES = ("Hip Flexion", "Knee Flexion", "Ankle Flexion")
 GRAVITY = 9.81  # m/s^2, Hof's (1996) dimensionless gait variables
@@ -152,8 +153,8 @@ def read_schwartz(path: Path) -> tuple[dict[str, np.ndarray], dict[str, dict[str
         first = [str(v) for v in anova.col_values(0)].index(variable)
         names = [str(v) for v in anova.col_values(1)[first:first + len(SCHWARTZ_CLASSES)]]
         if names != [c for c, _ in SCHWARTZ_CLASSES] or anova.cell_value(0, 3) != "Mean":
-            raise ValueError(f"{path}: sheet 'ANOVA', {variable!r}: expected the rows {[c for c, _ in SCHWARTZ_CLASSES]} "
-                             f"with a 'Mean' column, found {names}")
+            raise ValueError(f"{path}: sheet 'ANOVA', {variable!r}: expected the rows "
+                             f"{[c for c, _ in SCHWARTZ_CLASSES]} with a 'Mean' column, found {names}")
         return {cls: float(anova.cell_value(first + i, 3)) for i, (_, cls) in enumerate(SCHWARTZ_CLASSES)}
 
     return out, {key: per_class(f"Dimensionless {label}")

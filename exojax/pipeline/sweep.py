@@ -10,6 +10,9 @@ seeds of the MAE in degrees) and `DIR/members.csv` (one row per member). With `-
 the members are also combined into `DIR/ensemble/` (`exojax ensemble`: the mean of their
 actions, measured steadier than any one seed out of distribution), evaluated on the same
 stages, and summarised as the sources `ensemble_stage<s>` / `ensemble_val` (grid values "all").
+With train.eval_every every member's actor runs the validation protocol between chunks (one
+compiled program, members in turn: `exojax.pipeline.validation`), and train.export = "best"
+exports each member's best.
 """
 
 from __future__ import annotations
