@@ -37,6 +37,8 @@ CONFIG_VERSION = 1
 # Stage 1 / 2 desired scales of the paper (0.5, 0.6, ..., 1.2); kept in step with
 # exojax.eval.protocol.SCALES (not imported: that module pulls in the gait package).
 PAPER_SCALES: tuple[float, ...] = tuple(round(0.5 + 0.1 * i, 1) for i in range(8))
+# The protocol's stages, as exojax.eval.protocol.STAGES (not imported, for the same reason).
+STAGES: tuple[int | str, ...] = (1, 2, "val")
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+-]*$")
 
 
@@ -68,10 +70,34 @@ class TrainConfig:
     # Also write every metrics.csv row as TensorBoard scalars in RUN/tensorboard/ (needs the
     # optional tensorboardX: pip install 'exojax[tensorboard]'); metrics.csv stays the record.
     tensorboard: bool = False
+    # Validation during training (0 = off). Every `eval_every` env steps (at the end of the first
+    # chunk that reaches each multiple, and at the end of training) the actor `export_actor`
+    # names runs a small fixed protocol: the validation set (eval.validation_set) with Stage 2's
+    # protocol and eval.seed, `eval_scales` x `eval_repetitions` episodes per pattern. Its MAE per
+    # joint goes to metrics.csv (val_mae_<joint>_deg) and val_curve.png; the training itself
+    # (its random streams, parameters and metrics) is the same as without it.
+    eval_every: int = 0
+    eval_scales: tuple[float, ...] = (0.6, 0.9, 1.2)
+    eval_repetitions: int = 1
+    # The exported policy: the actor at the end of training ("last"), or the one of the
+    # evaluation with the lowest mean validation MAE over the tracked joints ("best", kept in
+    # memory and in checkpoints, so no re-run is needed; needs eval_every > 0).
+    export: Literal["last", "best"] = "last"
 
     def __post_init__(self) -> None:
         if self.export_actor not in ("online", "target"):
             raise ValueError(f"train.export_actor = {self.export_actor!r}: must be online or target")
+        if self.export not in ("last", "best"):
+            raise ValueError(f"train.export = {self.export!r}: must be last or best")
+        if not self.eval_every >= 0:
+            raise ValueError(f"train.eval_every = {self.eval_every}: must be >= 0 (0 = no validation during training)")
+        if self.export == "best" and self.eval_every == 0:
+            raise ValueError("train.export = \"best\" needs train.eval_every > 0 (the best is chosen on the "
+                             "validation runs during training)")
+        if not self.eval_scales or any(not 0.0 < s <= 2.0 for s in self.eval_scales):
+            raise ValueError(f"train.eval_scales = {list(self.eval_scales)}: need at least one scale, each in (0, 2]")
+        if not self.eval_repetitions >= 1:
+            raise ValueError(f"train.eval_repetitions = {self.eval_repetitions}: must be >= 1")
         for name in ("num_env_steps", "chunk_iterations", "checkpoint_every", "keep_checkpoints"):
             v = getattr(self, name)
             if not v >= 1:
@@ -87,8 +113,11 @@ class EvalConfig:
     seed: int = 0  # seeds the protocol's random baseline / user draws (same on every run)
     repetitions: int = 10
     scales: tuple[float, ...] = PAPER_SCALES
-    stages: tuple[int, ...] = (1, 2)
+    # Stages of `exojax train --evaluate`: 1, 2 and "val" (the validation set, Stage 2's protocol).
+    stages: tuple[int | str, ...] = (1, 2)
     unseen_set: str = "unseen"  # Stage 2 patterns: a set name under datasets/ or a folder
+    # Patterns of the validation stage (choices are made on it and on Stage 1, never on Stage 2).
+    validation_set: str = "validation"
 
     def __post_init__(self) -> None:
         if not 0 <= self.seed < 2**32:
@@ -97,10 +126,13 @@ class EvalConfig:
             raise ValueError(f"eval.repetitions = {self.repetitions}: must be >= 1")
         if not self.scales or any(not 0.0 < s <= 2.0 for s in self.scales):
             raise ValueError(f"eval.scales = {list(self.scales)}: need at least one scale, each in (0, 2]")
-        if not self.stages or any(s not in (1, 2) for s in self.stages) or len(set(self.stages)) != len(self.stages):
-            raise ValueError(f"eval.stages = {list(self.stages)}: must be distinct entries of 1, 2")
+        if (not self.stages or any(isinstance(s, bool) or s not in STAGES for s in self.stages)
+                or len(set(self.stages)) != len(self.stages)):
+            raise ValueError(f"eval.stages = {list(self.stages)}: must be distinct entries of 1, 2, \"val\"")
         if not self.unseen_set:
             raise ValueError("eval.unseen_set must not be empty")
+        if not self.validation_set:
+            raise ValueError("eval.validation_set must not be empty")
 
 
 def _env_config_type() -> type:

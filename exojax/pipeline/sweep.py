@@ -9,7 +9,10 @@ and writes `DIR/summary.csv` + `summary.md` (per grid point and joint: mean and 
 seeds of the MAE in degrees) and `DIR/members.csv` (one row per member). With `--ensemble`
 the members are also combined into `DIR/ensemble/` (`exojax ensemble`: the mean of their
 actions, measured steadier than any one seed out of distribution), evaluated on the same
-stages, and summarised as the sources `ensemble_stage<s>` (grid values "all").
+stages, and summarised as the sources `ensemble_stage<s>` / `ensemble_val` (grid values "all").
+With train.eval_every every member's actor runs the validation protocol between chunks (one
+compiled program, members in turn: `exojax.pipeline.validation`), and train.export = "best"
+exports each member's best.
 """
 
 from __future__ import annotations
@@ -36,7 +39,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="override a config value for every member")
     parser.add_argument("--out", type=Path, default=None, help="sweep folder (default runs/<name>-sweep-<timestamp>)")
-    parser.add_argument("--stages", default="1", help="evaluation stages per member, e.g. 1 or 1,2 (default 1)")
+    parser.add_argument("--stages", default="1",
+                        help="evaluation stages per member, e.g. 1, 1,2 or 1,2,val (val: the validation set; "
+                             "default 1)")
     parser.add_argument("--no-eval", action="store_true", help="train and export only; summarise training MAE")
     parser.add_argument("--ensemble", action="store_true",
                         help="also combine all members into DIR/ensemble (mean action) and evaluate it")
@@ -122,23 +127,25 @@ def members_of(seeds: Sequence[int], grid: Sequence[tuple[str, Sequence[float]]]
     return out
 
 
-def eval_overall(result: Any, member_dir: Path, stage: int, folder: str = "policy") -> dict[str, float] | None:
-    """{joint: MAE deg} of a member's stage `stage` overall table, or None.
+def eval_overall(result: Any, member_dir: Path, stage: int | str, folder: str = "policy") -> dict[str, float] | None:
+    """{joint: MAE deg} of a member's stage `stage` (1, 2, "val") overall table, or None.
 
     Read from evaluate_run's result ({"stages": {1: {"overall": rows, ...}}}, rows with joint
-    and mae_deg_mean), else from the CSV it writes (`eval/<folder>/stage<s>_overall.csv`; folder
-    "policy" for MJX, "policy-mujoco" for native MuJoCo).
+    and mae_deg_mean), else from the CSV it writes (`eval/<folder>/stage<s>_overall.csv`,
+    `val_overall.csv`; folder "policy" for MJX, "policy-mujoco" for native MuJoCo).
     """
+    from exojax.eval.protocol import stage_prefix
+
     rows = None
     if isinstance(result, dict):
         stages = result.get("stages") if isinstance(result.get("stages"), dict) else result
-        for key in (stage, str(stage), f"stage{stage}"):
+        for key in (stage, str(stage), stage_prefix(stage)):
             part = stages.get(key)
             if isinstance(part, dict) and isinstance(part.get("overall"), list):
                 rows = part["overall"]
                 break
     if rows is None:
-        path = member_dir / "eval" / folder / f"stage{stage}_overall.csv"
+        path = member_dir / "eval" / folder / f"{stage_prefix(stage)}_overall.csv"
         if not path.is_file():
             return None
         from exojax.pipeline.runs import read_csv
@@ -151,7 +158,7 @@ def eval_overall(result: Any, member_dir: Path, stage: int, folder: str = "polic
 
 
 def summarize(members: Sequence[dict[str, Any]], grid_names: Sequence[str]) -> list[dict[str, Any]]:
-    """Per grid point x source (train / stage1 / stage2) x joint: mean and SD (ddof 1) across seeds.
+    """Per grid point x source (train / stage1 / stage2 / val) x joint: mean and SD (ddof 1) across seeds.
 
     members: dicts with "point", "hparams" and "mae" = {source: {joint: MAE deg}}.
     """
@@ -237,7 +244,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run_sweep(out: Path, cfg: Any, seeds: list[int], grid: list[tuple[str, list[float]]],
-               members: list[dict[str, Any]], stages: tuple[int, ...], *, evaluate: bool, progress: str | None,
+               members: list[dict[str, Any]], stages: tuple[int | str, ...], *, evaluate: bool, progress: str | None,
                ensemble: bool = False) -> int:
     import jax
     import numpy as np
@@ -247,13 +254,14 @@ def _run_sweep(out: Path, cfg: Any, seeds: list[int], grid: list[tuple[str, list
     from exojax.pipeline import metrics as mlib
     from exojax.pipeline import policy_io, runs
     from exojax.pipeline import tensorboard as tb
+    from exojax.eval.protocol import stage_prefix
     from exojax.pipeline.export import load_evaluate_run
     from exojax.pipeline.trainer import Progress, RunLog, compile_chunk, plan
 
     log = RunLog(out / "sweep.log")
     names = [k for k, _ in grid]
     joints = tracked_joints(cfg.env)
-    columns = mlib.columns(joints)
+    columns = mlib.columns(joints, validation=cfg.train.eval_every > 0)
     save_resolved(cfg, out / "sweep.toml")
     member_cfgs, dirs = [], []
     for m in members:
@@ -284,11 +292,21 @@ def _run_sweep(out: Path, cfg: Any, seeds: list[int], grid: list[tuple[str, list
     chunk = ddpg.make_sweep_chunk(env, cfg.agent, n)
     fn, compile_s = compile_chunk(chunk, state)
     log(f"compiled: init {init_s:.1f} s, sweep chunk {compile_s:.1f} s (kept out of the steps/s figures)")
+    vals = None
+    if cfg.train.eval_every:  # one compiled validation program, run for every member's actor in turn
+        from exojax.eval.validation import Validator
+        from exojax.pipeline.validation import VAL_CURVE, TrainingValidation
+
+        validator = Validator(cfg)
+        vals = [TrainingValidation(mc, env, validator) for mc in member_cfgs]
+        log(f"validation every {cfg.train.eval_every:,d} env steps and at the end: {len(validator)} episodes per "
+            f"member; exported policies: {cfg.train.export}")
     prog = Progress(progress or cfg.train.progress, total_steps * len(members), 0, log)
     done, train_s, k_chunk = 0, 0.0, 0
     histories: list[list[dict[str, Any]]] = [[] for _ in members]
     boards = [tb.MetricsBoard(d) for d in dirs] if cfg.train.tensorboard else []
     while done < total_iters:
+        steps_before = done * cfg.agent.num_envs
         t1 = time.perf_counter()
         state, m = fn(state)
         host = {k: np.asarray(v)[0] for k, v in jax.device_get(m).items()}  # device 0: (members,)
@@ -296,14 +314,22 @@ def _run_sweep(out: Path, cfg: Any, seeds: list[int], grid: list[tuple[str, list
         done += n
         k_chunk += 1
         train_s += dt
+        evaluated = vals is not None and vals[0].due(steps_before, done * cfg.agent.num_envs,
+                                                      final=done >= total_iters)
         for i, d in enumerate(dirs):
             row = mlib.chunk_row({k: v[i] for k, v in host.items()}, joints, chunk=k_chunk, iterations=n,
                                  num_envs=cfg.agent.num_envs, updates_per_iteration=cfg.agent.updates_per_iteration,
                                  wall_s=dt, elapsed_s=train_s, compile_s=compile_s if k_chunk == 1 else None)
+            if evaluated:  # member i's params, as a single run's (host copy: the next chunk donates the state)
+                params = ddpg.unreplicate(jax.tree.map(lambda x: x[:, i], state.params))
+                row.update(vals[i].evaluate(params, iteration=done, env_steps=row["env_steps"]))
+                log(f"member {i}: " + vals[i].line(row), echo=prog.mode == "lines")
             histories[i].append(row)
             runs.append_csv(d / runs.METRICS, row, columns)
             if boards:
                 boards[i].write(row)
+            if evaluated:
+                vals[i].draw(histories[i], d / VAL_CURVE)
         ret = float(np.nanmean(host["episode/return"])) if np.isfinite(host["episode/return"]).any() else math.nan
         rate = n * cfg.agent.num_envs * len(members) / dt
         eta = train_s / k_chunk * ((total_iters - done) // n)
@@ -320,12 +346,17 @@ def _run_sweep(out: Path, cfg: Any, seeds: list[int], grid: list[tuple[str, list
     for i, (mc, d) in enumerate(zip(member_cfgs, dirs)):
         mstate = jax.tree.map(lambda x: x[:, i], state)  # (devices, ...) layout of a single run
         ddpg.save(d / runs.CHECKPOINTS, mstate, config=mc.agent, metrics=histories[i],
-                  keep=cfg.train.keep_checkpoints, save_buffer=cfg.train.save_buffer)
+                  keep=cfg.train.keep_checkpoints, save_buffer=cfg.train.save_buffer,
+                  **(vals[i].checkpoint_args() if vals is not None else {}))
         params = ddpg.unreplicate(mstate.params)
         env_steps = int(np.asarray(jax.device_get(mstate.env_steps)).reshape(-1)[0])
-        policy_io.export_params(params, mc, env, d / runs.POLICY, step=step, env_steps=env_steps)
+        mstep, selected, member_info = step, None, {}
+        if vals is not None:
+            params, mstep, env_steps, selected = vals[i].export_choice(params, step, env_steps)
+            member_info = {"export": vals[i].summary()} if vals[i].summary() is not None else {}
+        policy_io.export_params(params, mc, env, d / runs.POLICY, step=mstep, env_steps=env_steps, selected=selected)
         runs.write_run_json(d, {"exojax_version": mc.exojax_version, "jax_version": jax.__version__, "devices": n_dev,
-                                "status": "complete", "sweep": str(out), "member": i})
+                                "status": "complete", "sweep": str(out), "member": i, **member_info})
     log(f"exported {len(members)} policies to {out / 'members'}/<k>/policy")
 
     results: list[dict[str, Any]] = []
@@ -342,7 +373,7 @@ def _run_sweep(out: Path, cfg: Any, seeds: list[int], grid: list[tuple[str, list
                 if ov is None:
                     log(f"member {i}: no stage {s} overall table found in evaluate_run's result or {d / 'eval'}")
                 else:
-                    mae[f"stage{s}"] = ov
+                    mae[stage_prefix(s)] = ov
             log(f"evaluated member {i} (seed {mem['seed']}, {mem['hparams']})")
         results.append({**mem, "mae": mae, "final_return": last.get("episode_return", math.nan)})
 
@@ -369,9 +400,10 @@ def _run_sweep(out: Path, cfg: Any, seeds: list[int], grid: list[tuple[str, list
     return 0
 
 
-def _ensemble_rows(out: Path, dirs: list[Path], stages: tuple[int, ...], evaluate_run: Any, names: Sequence[str],
+def _ensemble_rows(out: Path, dirs: list[Path], stages: tuple[int | str, ...], evaluate_run: Any, names: Sequence[str],
                    log: Any) -> list[dict[str, Any]]:
     """Combine the members into out/ensemble, evaluate it; its summary rows (source ensemble_stage<s>)."""
+    from exojax.eval.protocol import stage_prefix
     from exojax.pipeline import ensemble as ensemble_lib
 
     folder = out / "ensemble"
@@ -384,7 +416,8 @@ def _ensemble_rows(out: Path, dirs: list[Path], stages: tuple[int, ...], evaluat
     for s in stages:
         ov = eval_overall(res, folder, s)
         for j, v in (ov or {}).items():
-            rows.append({**{k: "all" for k in names}, "source": f"ensemble_stage{s}", "joint": j, "seeds": len(dirs),
+            rows.append({**{k: "all" for k in names}, "source": f"ensemble_{stage_prefix(s)}", "joint": j,
+                         "seeds": len(dirs),
                          "mae_deg_mean": v, "mae_deg_sd": math.nan})
         log(f"evaluated the ensemble, stage {s}: " + ", ".join(f"{j} {v:.2f}" for j, v in (ov or {}).items()))
     return rows
