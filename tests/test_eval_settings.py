@@ -129,12 +129,25 @@ def test_other_settings_are_refused_before_any_rollout(tmp_path: Path, stub):
     _eval(out)
     before = {f.name: f.read_bytes() for f in out.iterdir()}
     for kw, named in (({"repetitions": 2}, "repetitions: 1 -> 2"), ({"seed": 3}, "seed: 0 -> 3"),
-                      ({"timing": "own"}, "timing: 'assigned' -> 'own'"), ({"stages": (1, 2)}, "stages")):
+                      ({"timing": "own"}, "timing: 'assigned' -> 'own'"), ({"stages": (1, 2), "seed": 1}, "seed")):
         with pytest.raises(R.EvalFolderError, match="--force") as info:
             _eval(out, **kw)
         assert named in str(info.value) and str(out) in str(info.value)
     assert len(stub) == 1
     assert {f.name: f.read_bytes() for f in out.iterdir()} == before
+
+
+def test_another_stage_with_the_same_settings_is_added_beside_the_others(tmp_path: Path, stub):
+    out = tmp_path / "out"
+    _eval(out)  # stage 2
+    stage2 = {f.name: f.read_bytes() for f in out.glob("stage2*")}
+    assignment = json.loads((out / "settings.json").read_text())["stage2_assignment"]
+    _eval(out, stages=(1, "val"))
+    assert {f.name: f.read_bytes() for f in out.glob("stage2*")} == stage2  # kept, not rerun
+    assert (out / "stage1.md").is_file() and (out / "val.md").is_file()
+    settings = json.loads((out / "settings.json").read_text())
+    assert settings["stages"] == [1, 2, "val"] and settings["stage2_assignment"] == assignment
+    assert settings["val_assignment"]
 
 
 def test_same_base_name_in_two_folders_is_refused(tmp_path: Path, mine: Path, stub):
@@ -282,8 +295,8 @@ def test_validation_stage_runs_stage2s_protocol_on_the_validation_set(tmp_path: 
     assert len(settings["stage2_assignment"]) == 14
     assert set(summary["stages"]) == {2, "val"} and summary["stages"]["val"]["episodes"] == 8
     # the same folder with only stage 2 again: other settings, refused; --force leaves no val_* behind
-    with pytest.raises(R.EvalFolderError, match="stages"):
-        _eval(out, stages=(2,))
+    _eval(out, stages=(2,))  # the same settings: stage 2 rerun, the validation tables kept
+    assert (out / "val.md").is_file() and json.loads((out / "settings.json").read_text())["stages"] == [2, "val"]
     _eval(out, stages=(2,), force=True)
     assert not list(out.glob("val*")) and (out / "stage2.md").is_file()
     # the CLI: --stage val, and lists

@@ -29,7 +29,8 @@ counted in the Markdown.
 
 Results are never mixed: a folder that holds an evaluation with other settings (`COMPARED`)
 is refused (EvalFolderError) before anything compiles, unless `force`; with the same
-settings a rerun replaces it.
+settings a rerun replaces the stages it runs and keeps the others (so `--stage val` adds the
+validation tables beside an earlier Stage 1 / 2 evaluation).
 """
 
 from __future__ import annotations
@@ -145,11 +146,11 @@ def _assignment_markdown(rows: list[dict], timing: str) -> list[str]:
     return [tables.markdown(table, f"Pattern timing ({_timing_note(timing)})")]
 
 
-def settings_diff(old: dict[str, Any], new: dict[str, Any]) -> list[str]:
-    """The COMPARED settings that differ between two settings.json contents, as 'key: old -> new'."""
+def settings_diff(old: dict[str, Any], new: dict[str, Any], keys: tuple[str, ...] = COMPARED) -> list[str]:
+    """The `keys` settings that differ between two settings.json contents, as 'key: old -> new'."""
     new = json.loads(json.dumps(new))  # tuples -> lists, as read back
     diff = []
-    for k in COMPARED:
+    for k in keys:
         a = old.get(k, LEGACY.get(k))
         if k == "patterns" and a not in (None, "dataset sets"):
             a = str(Path(a).resolve())  # older files hold the path as typed
@@ -167,17 +168,19 @@ def _result_files(out_dir: Path) -> list[Path]:
                   if f.is_file() and (f.name in names or f.name.startswith(("stage1", "stage2", "val_", "val."))))
 
 
-def check_output(out_dir: str | Path, settings: dict[str, Any], *, force: bool = False) -> list[Path]:
+def check_output(out_dir: str | Path, settings: dict[str, Any], *, force: bool = False) -> tuple[list[Path], dict]:
     """Refuse (EvalFolderError) an `out_dir` holding an evaluation with other settings, unless `force`.
 
-    Returns the earlier result files to replace (none for a new folder). Call before any compile.
+    Returns the earlier result files to replace (none for a new folder; with the same settings,
+    those of the stages in `settings["stages"]`) and the earlier settings.json to extend (empty
+    when nothing is kept). Call before any compile.
     """
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise EvalFolderError(f"{out_dir} exists and is not a folder")
     old_files = _result_files(out_dir)
     if force or not old_files:
-        return old_files
+        return old_files, {}
     hint = "pass --force to replace it, or --out another folder"
     path = out_dir / SETTINGS
     if not path.is_file():
@@ -187,11 +190,12 @@ def check_output(out_dir: str | Path, settings: dict[str, Any], *, force: bool =
         old = json.loads(path.read_text())
     except ValueError as err:
         raise EvalFolderError(f"{path}: not valid JSON ({err}); refusing to overwrite {out_dir}: {hint}") from None
-    diff = settings_diff(old, settings)
+    diff = settings_diff(old, settings, keys=tuple(k for k in COMPARED if k != "stages"))
     if diff:
         raise EvalFolderError(f"{out_dir} already holds an evaluation with other settings ({'; '.join(diff)}); "
                               f"refusing to overwrite it: {hint}")
-    return old_files
+    runs = tuple(stage_prefix(st) for st in settings["stages"])
+    return [f for f in old_files if f.name == SETTINGS or f.name.startswith(runs)], old
 
 
 class BatchProgress:
@@ -379,14 +383,20 @@ def evaluate(env_config, out_dir: str | Path, *, stages=(1, 2), controller: str 
 def _prepare_output(out_dir: Path, settings: dict[str, Any], rows: dict[Any, list[dict]], *, force: bool,
                     log: TextIO) -> None:
     """Check the folder (before any compile), print the Stage 2 / validation assignments, write settings.json."""
-    stale = check_output(out_dir, settings, force=force)
+    stale, kept = check_output(out_dir, settings, force=force)
     for stage, r in rows.items():
         print("\n".join(assignment_lines(r, settings["timing"], stage)), file=log)
-    for f in stale:  # same settings (or --force): the old results go, none are mixed with the new
+    for f in stale:  # same settings (or --force): the old results of these stages go, none are mixed
         f.unlink()
     out_dir.mkdir(parents=True, exist_ok=True)
-    assigned = {"stage2_assignment": rows.get(2)} | ({"val_assignment": rows["val"]} if "val" in rows else {})
-    (out_dir / SETTINGS).write_text(json.dumps({**settings, **assigned}, indent=2) + "\n")
+    # The stages kept from the earlier evaluation stay listed, with their assignments.
+    order = {1: 0, 2: 1, "val": 2}
+    stages = sorted({*kept.get("stages", []), *settings["stages"]}, key=order.__getitem__)
+    assigned = {k: kept[k] for k in ("stage2_assignment", "val_assignment") if kept.get(k) is not None}
+    assigned |= {"stage2_assignment": rows[2]} if 2 in rows else {}
+    assigned |= {"val_assignment": rows["val"]} if "val" in rows else {}
+    assigned.setdefault("stage2_assignment", None)
+    (out_dir / SETTINGS).write_text(json.dumps({**settings, "stages": stages, **assigned}, indent=2) + "\n")
 
 
 def stage_env(env_config, model, pats, baseline, controller: str, *, policy_dir=None):
