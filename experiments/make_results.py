@@ -189,19 +189,19 @@ def _seed_folders(patterns: tuple[str, ...]) -> list[Path]:
 
 
 def drive_table(rows: tuple = DRIVE_ROWS, paper: bool = True) -> list[str]:
-    """Stage 1 and Stage 2 mean MAE per joint of every controller on both drives (seeds: mean ± SD)."""
+    """Stage 1, validation and Stage 2 mean MAE per joint of every controller on both drives (seeds: mean ± SD)."""
     import statistics
 
-    lines = ["| drive | controller | seeds | Stage 1 hip / knee / ankle | Stage 2 hip / knee / ankle |",
-             "|---|---|---|---|---|"]
+    lines = ["| drive | controller | seeds | Stage 1 hip / knee / ankle | validation hip / knee / ankle "
+             "| Stage 2 hip / knee / ankle |", "|---|---|---|---|---|---|"]
     for drive, label, patterns in rows:
         folders = _seed_folders(patterns)
         if not folders:
             continue
         cells = []
-        for stage in (1, 2):
-            vals = [{r["joint"]: float(r["mae_deg_mean"]) for r in _read(f / f"stage{stage}_overall.csv")}
-                    for f in folders if (f / f"stage{stage}_overall.csv").is_file()]
+        for prefix in ("stage1", "val", "stage2"):
+            vals = [{r["joint"]: float(r["mae_deg_mean"]) for r in _read(f / f"{prefix}_overall.csv")}
+                    for f in folders if (f / f"{prefix}_overall.csv").is_file()]
             if len(vals) != len(folders):
                 cells.append("n/a")
             elif len(vals) == 1:
@@ -210,13 +210,13 @@ def drive_table(rows: tuple = DRIVE_ROWS, paper: bool = True) -> list[str]:
                 cells.append(" / ".join(f"{statistics.mean(v[j] for v in vals):.2f} ± "
                                         f"{statistics.stdev(v[j] for v in vals):.2f}" for j in JOINTS))
         n = str(len(folders)) if len(folders) > 1 else "-"
-        lines.append(f"| {drive} | {label} | {n} | {cells[0]} | {cells[1]} |")
+        lines.append(f"| {drive} | {label} | {n} | {cells[0]} | {cells[1]} | {cells[2]} |")
     if len(lines) == 2:
         return []
     if not paper:
         return lines
     p1, p2 = (" / ".join("n/a" if PAPER[s][j] is None else f"{PAPER[s][j]:.2f}" for j in JOINTS) for s in (1, 2))
-    lines.append(f"| torque | Rose et al. 2021, their OpenSim simulator (text) | - | {p1} | {p2} |")
+    lines.append(f"| torque | Rose et al. 2021, their OpenSim simulator (text) | - | {p1} | n/a | {p2} |")
     return lines
 
 
@@ -224,7 +224,9 @@ def readme_block() -> str:
     """The README's results: the drive table alone, with a pointer to the full summary."""
     intro = ("Mean absolute tracking error of the affected leg (degrees; mean over episodes, for DDPG mean ± SD "
              "over seeds of each seed's mean), deterministic controllers, the paper's Stage 1 / Stage 2 protocol on "
-             "our simulator. Made by `python experiments/make_results.py --readme` from `docs/results/`; every "
+             "our simulator, and the validation set (Stage 2's protocol on sources in neither stage) on which "
+             "every option is chosen; Stage 2 is the test set. Made by `python experiments/make_results.py --readme` "
+             "from `docs/results/`; every "
              "table (ensembles, seeds, ablations, per speed class, training cost) is in "
              "[docs/results/summary.md](docs/results/summary.md).")
     return "\n".join([intro, ""] + drive_table()) + "\n"
