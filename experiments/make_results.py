@@ -163,6 +163,8 @@ DRIVE_ROWS = (
     ("impedance", "computed torque at physics rate", ("driver/computed-torque",)),
     ("impedance", "oracle: computed torque that knows the user's torque", ("driver/oracle",)),
     ("impedance", "DDPG, setpoint offsets +-0.5 deg (300 k env steps), seeds 0-2", ("driver/ddpg/members/*",)),
+    ("impedance", "DDPG, setpoint offsets +-0.5 deg through the expo curve e = 0.8 (300 k env steps), seeds 0-2",
+     ("driver/ddpg_expo08/members/*",)),
 )
 # What the policy commands on the driver (`env.driver.offset_range_deg`, `action_expo`; summary only).
 DRIVER_ACTION_ROWS = (
