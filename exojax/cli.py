@@ -11,6 +11,7 @@ import importlib
 import sys
 
 from exojax import __version__
+from exojax.config import ConfigError
 from exojax.devices import configure_host_devices, quiet_mjx_import
 
 # name -> module implementing it.
@@ -27,15 +28,7 @@ COMMANDS: dict[str, str] = {
 
 
 def _available() -> dict[str, object]:
-    mods = {}
-    for name, modname in COMMANDS.items():
-        try:
-            mods[name] = importlib.import_module(modname)
-        except ModuleNotFoundError as err:  # an absent subcommand module must not break the rest
-            if err.name and modname.startswith(err.name):
-                continue
-            raise
-    return mods
+    return {name: importlib.import_module(modname) for name, modname in COMMANDS.items()}
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -58,7 +51,7 @@ def main(argv: list[str] | None = None) -> int:
         quiet_mjx_import()
     try:
         return int(args._run(args) or 0)
-    except (ValueError, FileNotFoundError, FileExistsError) as err:
+    except (ConfigError, FileNotFoundError, FileExistsError) as err:
         # Input errors are the user's to fix: say what and where, no traceback.
         print(f"exojax {args.command}: error: {err}", file=sys.stderr)
         return 2

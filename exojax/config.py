@@ -20,7 +20,11 @@ T = TypeVar("T")
 
 
 class ConfigError(ValueError):
-    """A configuration value that cannot be used; the message names key and source."""
+    """Input that cannot be used: a config key or file, a command-line value, a data or run folder.
+
+    The message names the key, file or option and says what is wrong; the `exojax` command
+    prints it without a traceback (any other error is a bug and keeps its traceback).
+    """
 
 
 def from_dict(cls: type[T], data: dict[str, Any], *, source: str = "config", prefix: str = "") -> T:

@@ -27,6 +27,8 @@ from typing import Any
 
 import numpy as np
 
+from exojax.config import ConfigError
+
 FORMAT = "exojax-policy"
 ENSEMBLE_FORMAT = "exojax-policy-ensemble"
 PRIOR_KEYS = ("kp", "kd", "error_index", "velocity_index", "torque_limit_nm", "residual_scale")
@@ -180,10 +182,10 @@ def _read_manifest(folder: Path) -> dict[str, Any]:
     try:
         manifest = json.loads(man_path.read_text())
     except json.JSONDecodeError as err:
-        raise ValueError(f"{man_path}: not valid JSON: {err}") from None
+        raise ConfigError(f"{man_path}: not valid JSON: {err}") from None
     if not isinstance(manifest, dict) or manifest.get("format") not in (FORMAT, ENSEMBLE_FORMAT):
         got = manifest.get("format") if isinstance(manifest, dict) else type(manifest).__name__
-        raise ValueError(f"{man_path}: format is {got!r}, expected {FORMAT!r} or {ENSEMBLE_FORMAT!r}")
+        raise ConfigError(f"{man_path}: format is {got!r}, expected {FORMAT!r} or {ENSEMBLE_FORMAT!r}")
     return manifest
 
 
@@ -194,17 +196,17 @@ def load(folder: str | Path) -> Policy | Ensemble:
     if manifest["format"] == ENSEMBLE_FORMAT:
         names = manifest.get("members")
         if not isinstance(names, list) or not names or not all(isinstance(n, str) and "/" not in n for n in names):
-            raise ValueError(f"{folder / 'manifest.json'}: 'members' must be a non-empty list of member folder names")
+            raise ConfigError(f"{folder / 'manifest.json'}: 'members' must be a non-empty list of member folder names")
         members = []
         for name in names:
             member = load(folder / name)
             if isinstance(member, Ensemble):
-                raise ValueError(f"{folder / name}: an ensemble member must be a single policy, not an ensemble")
+                raise ConfigError(f"{folder / name}: an ensemble member must be a single policy, not an ensemble")
             members.append(member)
         try:
             return Ensemble(manifest, members, folder)
         except ValueError as err:
-            raise ValueError(f"{folder / 'manifest.json'}: {err}") from None
+            raise ConfigError(f"{folder / 'manifest.json'}: {err}") from None
     man_path, npz_path = folder / "manifest.json", folder / "actor.npz"
     if not npz_path.is_file():
         raise FileNotFoundError(f"policy file {npz_path} does not exist")
@@ -212,10 +214,10 @@ def load(folder: str | Path) -> Policy | Ensemble:
         with np.load(npz_path, allow_pickle=False) as data:
             arrays = {k: data[k] for k in data.files}
     except Exception as err:
-        raise ValueError(f"{npz_path}: unreadable: {err}") from None
+        raise ConfigError(f"{npz_path}: unreadable: {err}") from None
     try:
         return Policy(manifest, arrays, folder)
     except KeyError as err:
-        raise ValueError(f"{folder}: policy is missing {err}") from None
+        raise ConfigError(f"{folder}: policy is missing {err}") from None
     except ValueError as err:
-        raise ValueError(f"{man_path}: {err}") from None
+        raise ConfigError(f"{man_path}: {err}") from None

@@ -38,6 +38,37 @@ def test_train_bad_seed_is_reported_as_the_option(tmp_path: Path, capsys, seed: 
     assert not out.exists()
 
 
+def test_every_subcommand_module_imports():
+    # a subcommand whose module fails to import breaks `exojax` as a whole instead of vanishing
+    parser = cli.build_parser()
+    sub = next(a for a in parser._actions if a.dest == "command")
+    assert sorted(sub.choices) == sorted(cli.COMMANDS)
+
+
+def test_only_input_errors_are_reported_without_a_traceback(tmp_path: Path, monkeypatch, capsys):
+    from exojax.config import ConfigError
+
+    def fail(error: Exception):
+        def fake_session(*args, **kwargs):
+            raise error
+        return fake_session
+
+    from exojax.pipeline import trainer
+
+    monkeypatch.setattr(trainer, "run_session", fail(ConfigError("bad input, named")))
+    assert cli.main(["train", "--config", str(TINY), "--out", str(tmp_path / "a")]) == 2
+    assert "exojax train: error: bad input, named" in capsys.readouterr().err
+    monkeypatch.setattr(trainer, "run_session", fail(ValueError("a bug")))
+    with pytest.raises(ValueError, match="a bug"):  # not an input error: the traceback stays
+        cli.main(["train", "--config", str(TINY), "--out", str(tmp_path / "b")])
+
+
+def test_a_bad_option_value_is_an_input_error(tmp_path: Path, capsys):
+    assert cli.main(["sweep", "--config", str(TINY), "--seeds", "x", "--out", str(tmp_path / "s")]) == 2
+    err = capsys.readouterr().err
+    assert "--seeds 'x'" in err and "Traceback" not in err
+
+
 def _sigterm_self() -> None:
     # Never send SIGTERM unhandled: that would end the test process itself.
     assert signal.getsignal(signal.SIGTERM) is train._interrupt

@@ -284,9 +284,10 @@ def test_members_and_summary_statistics():
 def test_eval_overall_from_result_or_csv(tmp_path: Path):
     rows = [{"joint": "hip", "mae_deg_mean": 1.25, "mae_deg_sd": 0.1, "episodes": 4}]
     # evaluate_run's summary: {"out_dir": ..., "stages": {stage: {"overall": rows, ...}}}
-    assert sweep_cli.eval_overall({"out_dir": "x", "stages": {1: {"overall": rows}}}, tmp_path, 1) == {"hip": 1.25}
-    assert sweep_cli.eval_overall({"out_dir": "x", "stages": {2: {"overall": rows}}}, tmp_path, 1) is None
-    assert sweep_cli.eval_overall({}, tmp_path, 1) is None
+    assert runs.eval_overall({"out_dir": "x", "stages": {1: {"overall": rows}}}, tmp_path, 1) == {"hip": 1.25}
+    with pytest.raises(KeyError):  # a result without the stage asked for is a bug, not "no table"
+        runs.eval_overall({"out_dir": "x", "stages": {2: {"overall": rows}}}, tmp_path, 1)
+    assert runs.eval_overall(None, tmp_path, 2) is None
     (tmp_path / "eval" / "policy").mkdir(parents=True)
     runs.write_csv(tmp_path / "eval" / "policy" / "stage2_overall.csv", rows, list(rows[0]))
-    assert sweep_cli.eval_overall(None, tmp_path, 2) == {"hip": 1.25}
+    assert runs.eval_overall(None, tmp_path, 2) == {"hip": 1.25}

@@ -239,6 +239,22 @@ def test_cli_writes_and_describes(tmp_path, capsys):
     assert m.nu == 12 and m.nq == 6
 
 
+def test_cli_draws_the_model(tmp_path, capsys):
+    from exojax.cli import main
+
+    out = tmp_path / "standing.png"
+    assert main(["model", "--figure", str(out)]) == 0
+    assert f"wrote {out} (" in capsys.readouterr().out
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 10_000
+
+
+def test_cli_with_nothing_to_do_names_the_options(capsys):
+    from exojax.cli import main
+
+    assert main(["model"]) == 2
+    assert "--figure OUT.png" in capsys.readouterr().err
+
+
 def test_mjx_matches_native_mujoco(default):
     """Same initial state and controls: MJX (float32) tracks native MuJoCo over 1 s."""
     import jax

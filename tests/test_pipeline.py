@@ -224,7 +224,6 @@ def test_export_numpy_policy_matches_jax(full_run: Path, root: Path, capsys):
 
 
 def test_export_engine_mujoco_runs_sim_to_sim_check(full_run: Path, capsys):
-    pytest.importorskip("exojax.eval.run", reason="exojax.eval.run.evaluate_run is absent")
     assert cli.main(["export", str(full_run), "--engine", "mujoco"]) == 0
     out = capsys.readouterr().out
     assert "policy unchanged" in out and "evaluated" in out and "stage 1" in out

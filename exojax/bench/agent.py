@@ -22,6 +22,8 @@ import sys
 import time
 from typing import Any
 
+from exojax.config import ConfigError
+
 HELP = "benchmark the DDPG learner (updates/s, env steps/s, compile time)"
 
 
@@ -154,8 +156,8 @@ def run_grid(args: argparse.Namespace, log=print) -> str:
 
     devices = jax.devices()[: args.devices]
     if len(devices) < args.devices:
-        raise ValueError(f"--devices {args.devices}: only {len(devices)} XLA devices "
-                         "(set --xla_force_host_platform_device_count before jax starts)")
+        raise ConfigError(f"--devices {args.devices}: only {len(devices)} XLA devices "
+                          "(set --xla_force_host_platform_device_count before jax starts)")
     lines = [f"## Agent: updates/s and env steps/s (jax {jax.__version__}, {len(devices)} x "
              f"{devices[0].platform} device(s); {args.layers} hidden layers per network, 1 update per iteration)",
              "", "| library | algo | task | width | batch | envs | UTD | env steps/s | updates/s | compile s |",
@@ -203,11 +205,11 @@ def check_reference(python: str) -> None:
     try:
         proc = subprocess.run([python, "-c", "import rejax, gymnax"], capture_output=True, text=True)
     except OSError as err:
-        raise ValueError(f"--reference-python {python}: cannot run it ({err})") from None
+        raise ConfigError(f"--reference-python {python}: cannot run it ({err})") from None
     if proc.returncode != 0:
         last = (proc.stderr.strip().splitlines() or ["?"])[-1]
-        raise ValueError(f"--reference-python {python}: cannot import rejax / gymnax there ({last}); "
-                         "see docs/benchmarks.md for the install line")
+        raise ConfigError(f"--reference-python {python}: cannot import rejax / gymnax there ({last}); "
+                          "see docs/benchmarks.md for the install line")
 
 
 def run_reference(python: str, envs: int, width: int, batch: int, steps: int) -> dict[str, Any]:
@@ -223,7 +225,7 @@ def run_reference(python: str, envs: int, width: int, batch: int, steps: int) ->
     proc = subprocess.run([python, str(script), setting], capture_output=True, text=True, env=dict(os.environ))
     if proc.returncode != 0:
         tail = "\n".join(proc.stderr.strip().splitlines()[-5:])
-        raise ValueError(f"--reference-python {python}: {script.name} failed (exit {proc.returncode}):\n{tail}")
+        raise ConfigError(f"--reference-python {python}: {script.name} failed (exit {proc.returncode}):\n{tail}")
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 

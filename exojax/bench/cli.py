@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import sys
 from pathlib import Path
 
 HELP = "benchmarks: MJX physics vs native MuJoCo, env and training steps/s (Markdown tables)"
@@ -20,7 +19,7 @@ SECTIONS: dict[str, str] = {
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Section choice, --quick, per-measurement timeout, optional Markdown output file."""
     parser.add_argument("section", nargs="?", default="all", choices=[*SECTIONS, "all"],
-                        help="which benchmark to run (default: all available)")
+                        help="which benchmark to run (default: all)")
     parser.add_argument("--quick", action="store_true", help="fewer batch sizes and steps")
     parser.add_argument("--timeout", type=float, default=240.0, help="seconds per MJX measurement")
     parser.add_argument("--out", type=Path, default=None, help="also write the Markdown report here")
@@ -30,19 +29,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run the chosen section(s); a section whose module is absent is reported and skipped."""
+    """Run the chosen section(s)."""
     names = list(SECTIONS) if args.section == "all" else [args.section]
-    reports, missing = [], []
+    reports = []
     for name in names:
-        try:
-            mod = importlib.import_module(SECTIONS[name])
-        except ModuleNotFoundError as err:
-            if err.name and SECTIONS[name].startswith(err.name):
-                missing.append(name)
-                print(f"exojax bench: section '{name}' is not available yet ({SECTIONS[name]} "
-                      f"does not exist)", file=sys.stderr)
-                continue
-            raise
+        mod = importlib.import_module(SECTIONS[name])
         extra = {"reference_python": args.reference_python} if name == "agent" and args.reference_python else {}
         reports.append(mod.run(quick=args.quick, timeout=args.timeout, log=print, **extra))
         print()
@@ -50,6 +41,4 @@ def run(args: argparse.Namespace) -> int:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text("\n\n".join(reports) + "\n")
         print(f"wrote {args.out}")
-    if missing and len(missing) == len(names):
-        return 1
     return 0

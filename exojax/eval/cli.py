@@ -17,6 +17,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from exojax.config import ConfigError
+
 HELP = "evaluate a run or a baseline controller on the Stage 1 / 2 protocol (tables, figures)"
 
 
@@ -54,24 +56,24 @@ def run(args: argparse.Namespace) -> int:
 
     stages = (1, 2) if args.stage == "all" else (int(args.stage),)
     if args.repetitions is not None and args.repetitions < 1:
-        raise ValueError(f"--repetitions {args.repetitions}: must be >= 1")
+        raise ConfigError(f"--repetitions {args.repetitions}: must be >= 1")
     if args.run_dir is not None:
         if args.config is not None:
-            raise ValueError("give either a run folder DIR or --config, not both")
+            raise ConfigError("give either a run folder DIR or --config, not both")
         summary = evaluate_run(args.run_dir, stages=stages, controller=args.controller or "policy",
                                engine=args.engine, patterns=args.patterns, seed=args.seed,
                                repetitions=args.repetitions, timing=args.timing, force=args.force, out=args.out)
     else:
         if args.out is None:
-            raise ValueError("without a run folder, give --out DIR (and optionally --config FILE)")
+            raise ConfigError("without a run folder, give --out DIR (and optionally --config FILE)")
         controller = args.controller or "pd"
         if controller == "policy":
-            raise ValueError("--controller policy needs a run folder DIR (its policy/)")
+            raise ConfigError("--controller policy needs a run folder DIR (its policy/)")
         from exojax.experiment import ExperimentConfig, load_experiment
 
         cfg = load_experiment(args.config, args.overrides) if args.config is not None else ExperimentConfig()
         if args.config is None and args.overrides:
-            raise ValueError("--set needs --config")
+            raise ConfigError("--set needs --config")
         out = args.out / output_name(controller, args.engine, args.patterns)
         summary = evaluate(cfg.env, out, stages=stages, controller=controller, engine=args.engine,
                            patterns=args.patterns, seed=cfg.eval.seed if args.seed is None else args.seed,

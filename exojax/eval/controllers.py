@@ -35,6 +35,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from exojax import policy as np_policy
+from exojax.config import ConfigError
 from exojax.eval.desired import desired_state
 from exojax.sim import driver, env_config
 from exojax.sim.observation import feature_indices
@@ -194,11 +195,11 @@ def policy(env, folder: str | Path) -> Controller:
     """The exported policy in `folder`, checked against the env's observation layout."""
     params, pol = policy_params(folder)
     if pol.obs_size != env.observation_size or pol.action_size != env.action_size:
-        raise ValueError(f"{folder}: policy maps {pol.obs_size} -> {pol.action_size}, the env has "
-                         f"{env.observation_size} observations and {env.action_size} actions")
+        raise ConfigError(f"{folder}: policy maps {pol.obs_size} -> {pol.action_size}, the env has "
+                          f"{env.observation_size} observations and {env.action_size} actions")
     layout = pol.observation_layout
     if layout is not None and [e["name"] for e in layout] != [e["name"] for e in env.observation_layout]:
-        raise ValueError(f"{folder}/manifest.json: observation_layout differs from the env's layout")
+        raise ConfigError(f"{folder}/manifest.json: observation_layout differs from the env's layout")
     return Controller("policy", lambda p, obs, state: actor_forward(p, obs), params)
 
 
@@ -206,7 +207,7 @@ def env_config_for(name: str, config: env_config.EnvConfig) -> env_config.EnvCon
     """The env a controller is evaluated on: the run's, except zero (torque drive, the user alone)
     and the physics-rate baselines (the impedance driver's feedback set to the controller)."""
     if name not in NAMES:
-        raise ValueError(f"controller {name!r}: must be one of {', '.join(NAMES)}")
+        raise ConfigError(f"controller {name!r}: must be one of {', '.join(NAMES)}")
     if name == "zero":
         return dataclasses.replace(config, drive="torque")
     if name == "oracle" or (name in ("pd", "computed-torque") and config.drive == "impedance"):
@@ -223,12 +224,12 @@ def make(name: str, env, *, policy_dir: str | Path | None = None) -> Controller:
     if name in ("pd", "computed-torque", "oracle") and env.config.drive == "impedance":
         feedback = env.config.driver.feedback
         if feedback != name:
-            raise ValueError(f"controller {name!r} on the impedance drive needs env.driver.feedback = "
-                             f"{name!r}, the env has {feedback!r} (use env_config_for)")
+            raise ConfigError(f"controller {name!r} on the impedance drive needs env.driver.feedback = "
+                              f"{name!r}, the env has {feedback!r} (use env_config_for)")
         n = env.action_size
         return Controller(name, lambda params, obs, state: jnp.zeros((n,), obs.dtype), {})
     if name == "oracle":
-        raise ValueError("controller 'oracle' runs on the impedance drive only (build its env with env_config_for)")
+        raise ConfigError("controller 'oracle' runs on the impedance drive only (build its env with env_config_for)")
     if name == "zero":
         return zero(env)
     if name == "pd":
@@ -237,6 +238,6 @@ def make(name: str, env, *, policy_dir: str | Path | None = None) -> Controller:
         return computed_torque(env)
     if name == "policy":
         if policy_dir is None:
-            raise ValueError("controller 'policy' needs a policy folder (DIR/policy)")
+            raise ConfigError("controller 'policy' needs a policy folder (DIR/policy)")
         return policy(env, policy_dir)
-    raise ValueError(f"controller {name!r}: must be one of {', '.join(NAMES)}")
+    raise ConfigError(f"controller {name!r}: must be one of {', '.join(NAMES)}")

@@ -15,6 +15,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from exojax.config import ConfigError
 from exojax.eval import controllers as C
 from exojax.eval.protocol import Protocol
 from exojax.eval.rollout import RolloutResult, _summarise, episode_keys
@@ -79,11 +80,11 @@ def make(name: str, env: NativeExoGaitEnv, *, policy_dir: str | Path | None = No
     """Native controller `name` (one of controllers.NAMES), for an env built from `controllers.env_config_for`."""
     if env.config.drive == "impedance" and name in ("pd", "computed-torque", "oracle"):
         if name != "pd" or env.config.driver.feedback != "pd":
-            raise ValueError(f"controller {name!r}: the native twin runs the impedance driver's PD law only "
-                             "(computed torque and the oracle at physics rate are MJX-only; use --engine mjx)")
+            raise ConfigError(f"controller {name!r}: the native twin runs the impedance driver's PD law only "
+                              "(computed torque and the oracle at physics rate are MJX-only; use --engine mjx)")
         return lambda obs, _env: np.zeros(env.action_size)
     if name == "oracle":
-        raise ValueError("controller 'oracle' runs on the impedance drive only")
+        raise ConfigError("controller 'oracle' runs on the impedance drive only")
     if name == "zero":
         return lambda obs, _env: np.zeros(env.action_size)
     if name == "pd":
@@ -92,15 +93,15 @@ def make(name: str, env: NativeExoGaitEnv, *, policy_dir: str | Path | None = No
         return computed_torque(env)
     if name == "policy":
         if policy_dir is None:
-            raise ValueError("controller 'policy' needs a policy folder (DIR/policy)")
+            raise ConfigError("controller 'policy' needs a policy folder (DIR/policy)")
         from exojax import policy as np_policy
 
         pol = np_policy.load(policy_dir)
         if pol.obs_size != env.observation_size:
-            raise ValueError(f"{policy_dir}: policy expects {pol.obs_size} observations, the env has "
-                             f"{env.observation_size}")
+            raise ConfigError(f"{policy_dir}: policy expects {pol.obs_size} observations, the env has "
+                              f"{env.observation_size}")
         return lambda obs, _env: pol(obs)
-    raise ValueError(f"controller {name!r}: must be one of {', '.join(C.NAMES)}")
+    raise ConfigError(f"controller {name!r}: must be one of {', '.join(C.NAMES)}")
 
 
 def run_protocol_native(env: NativeExoGaitEnv, protocol: Protocol, controller: NativeController, *,

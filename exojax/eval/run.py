@@ -40,6 +40,7 @@ from typing import Any, TextIO
 
 import numpy as np
 
+from exojax.config import ConfigError
 from exojax.eval import tables
 from exojax.eval.protocol import REPETITIONS, SCALES, build_protocol, stage_patterns
 
@@ -91,12 +92,12 @@ def stage_pattern_set(stage: int, desired, unseen, override=None, timing: str = 
     from exojax.gait import PatternSet
 
     if timing not in TIMINGS:
-        raise ValueError(f"timing {timing!r}: must be one of {', '.join(TIMINGS)}")
+        raise ConfigError(f"timing {timing!r}: must be one of {', '.join(TIMINGS)}")
     if stage == 2:
         source = override if override is not None else unseen
         if timing == "own":
             if source is None or len(source) == 0:
-                raise ValueError("stage 2 needs a non-empty unseen pattern set")
+                raise ConfigError("stage 2 needs a non-empty unseen pattern set")
             return PatternSet(tuple(source), source.folder, source.set)
         return stage_patterns(2, desired, source)
     if override is None:
@@ -305,15 +306,15 @@ def evaluate(env_config, out_dir: str | Path, *, stages=(1, 2), controller: str 
 
     log = stream if stream is not None else sys.stderr
     if engine not in ENGINES:
-        raise ValueError(f"engine {engine!r}: must be one of {', '.join(ENGINES)}")
+        raise ConfigError(f"engine {engine!r}: must be one of {', '.join(ENGINES)}")
     if controller not in C.NAMES:
-        raise ValueError(f"controller {controller!r}: must be one of {', '.join(C.NAMES)}")
+        raise ConfigError(f"controller {controller!r}: must be one of {', '.join(C.NAMES)}")
     stages = tuple(int(s) for s in stages)
     if not stages or any(s not in (1, 2) for s in stages):
-        raise ValueError(f"stages {stages}: must be 1, 2 or both")
+        raise ConfigError(f"stages {stages}: must be 1, 2 or both")
     timing = default_timing(patterns, unseen_set) if timing is None else timing
     if timing not in TIMINGS:
-        raise ValueError(f"timing {timing!r}: must be one of {', '.join(TIMINGS)}")
+        raise ConfigError(f"timing {timing!r}: must be one of {', '.join(TIMINGS)}")
     # Load every pattern set first: a malformed folder stops before any compile.
     override = gait.load_set(patterns) if patterns is not None else None
     desired = gait.load_set(env_config.desired_set)

@@ -13,7 +13,6 @@ from pathlib import Path
 import numpy as np
 
 JOINTS = ("hip", "knee", "ankle")
-STAT_COLUMNS = ("joint", "mae_deg_mean", "mae_deg_sd", "episodes")
 
 
 def _stats(values: np.ndarray) -> tuple[float, float]:

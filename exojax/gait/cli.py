@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from exojax.config import ConfigError
+
 HELP = "list the gait pattern sets (ROM, knee peak, stride time) and plot them"
 
 
@@ -94,8 +96,8 @@ def run(args: argparse.Namespace) -> int:
 
     if args.set_name is not None and args.set_name not in SET_NAMES:
         # load_set would read an unknown name as a folder path and only say it does not exist.
-        raise ValueError(f"--set {args.set_name!r}: no such pattern set; valid sets: {', '.join(SET_NAMES)} "
-                         "(use --folder for a folder of your own)")
+        raise ConfigError(f"--set {args.set_name!r}: no such pattern set; valid sets: {', '.join(SET_NAMES)} "
+                          "(use --folder for a folder of your own)")
     if args.folder:
         sets = [load_set(f) for f in args.folder]
     elif args.set_name:

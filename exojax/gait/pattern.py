@@ -22,6 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
+from exojax.config import ConfigError
+
 N_SAMPLES = 101  # 0..100 % of the gait cycle, 1 % steps; sample 100 is the next heel strike
 JOINTS = ("hip", "knee", "ankle")
 PATTERN_COLUMNS = ("percent", "hip_deg", "knee_deg", "ankle_deg")
@@ -53,7 +55,7 @@ _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+-]*$")
 _CLASS_RE = re.compile(r"^[a-z][a-z0-9_]*$")
 
 
-class PatternError(ValueError):
+class PatternError(ConfigError):
     """A pattern file or set index breaks the on-disk format (the message names file and line)."""
 
 

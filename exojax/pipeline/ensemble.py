@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from exojax import policy as np_policy
+from exojax.config import ConfigError
 from exojax.pipeline import runs
 
 HELP = "combine trained runs (or a sweep's members) into one policy: the mean of their actions"
@@ -63,9 +64,9 @@ def member_runs(sources: list[Path]) -> list[Path]:
     resolved = [p.resolve() for p in out]
     dupes = sorted({str(p) for p in resolved if resolved.count(p) > 1})
     if dupes:
-        raise ValueError(f"ensemble member given twice: {', '.join(dupes)}")
+        raise ConfigError(f"ensemble member given twice: {', '.join(dupes)}")
     if len(out) < 2:
-        raise ValueError(f"an ensemble needs at least 2 member runs, got {len(out)}")
+        raise ConfigError(f"an ensemble needs at least 2 member runs, got {len(out)}")
     return out
 
 
@@ -81,18 +82,18 @@ def build(members: list[Path], folder: Path) -> dict[str, Any]:
         diff = [d for d in runs.config_diff(cfgs[0], cfg) if d.startswith(SHARED_PREFIXES)
                 and not d.startswith(OBSERVATION_PREFIX)]
         if diff:
-            raise ValueError(f"{m / runs.CONFIG}: env / eval settings differ from {members[0] / runs.CONFIG} "
-                             f"({'; '.join(diff[:4])}): members of an ensemble must share them")
+            raise ConfigError(f"{m / runs.CONFIG}: env / eval settings differ from {members[0] / runs.CONFIG} "
+                              f"({'; '.join(diff[:4])}): members of an ensemble must share them")
     pols = []
     for m in members:
         pol = np_policy.load(m / runs.POLICY)
         if isinstance(pol, np_policy.Ensemble):
-            raise ValueError(f"{m / runs.POLICY} is itself an ensemble: give its member runs instead")
+            raise ConfigError(f"{m / runs.POLICY} is itself an ensemble: give its member runs instead")
         pols.append(pol)
     try:  # the members must combine (nested layouts, same actions): checked before anything is written
         combined = np_policy.Ensemble({}, pols)
     except ValueError as err:
-        raise ValueError(f"ensemble of {', '.join(map(str, members))}: {err}") from None
+        raise ConfigError(f"ensemble of {', '.join(map(str, members))}: {err}") from None
     wide = combined.widest
     names = [f"member_{i}" for i in range(len(members))]
     manifest = {
@@ -136,7 +137,7 @@ def write_safely(sources: list[Path], out: Path, *, force: bool = False) -> str:
     """
     members = member_runs(sources)
     if out.resolve() in {m.resolve() for m in members}:
-        raise ValueError(f"--out {out} is one of the ensemble's member runs")
+        raise ConfigError(f"--out {out} is one of the ensemble's member runs")
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=".ensemble-", dir=out.parent))
     try:

@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Callable
 from pathlib import Path
+
+from exojax.config import ConfigError
 
 HELP = "export a run's policy (actor.npz + manifest.json) from its newest checkpoint; --engine mujoco checks it"
 
@@ -25,19 +28,16 @@ def parse_stages(text: str) -> tuple[int, ...]:
     try:
         stages = tuple(int(s) for s in text.split(",") if s.strip())
     except ValueError:
-        raise ValueError(f"--stages {text!r}: expected a comma-separated list of 1 and 2") from None
+        raise ConfigError(f"--stages {text!r}: expected a comma-separated list of 1 and 2") from None
     if not stages or any(s not in (1, 2) for s in stages):
-        raise ValueError(f"--stages {text!r}: expected a comma-separated list of 1 and 2")
+        raise ConfigError(f"--stages {text!r}: expected a comma-separated list of 1 and 2")
     return stages
 
 
-def load_evaluate_run():
-    """`exojax.eval.run.evaluate_run`, or None when that module is absent."""
-    try:
-        from exojax.eval.run import evaluate_run
-    except ImportError as err:
-        print(f"note: evaluation skipped: exojax.eval.run.evaluate_run is not available ({err})", file=sys.stderr)
-        return None
+def load_evaluate_run() -> Callable[..., dict]:
+    """`exojax.eval.run.evaluate_run`, imported on use (it pulls in jax and MJX)."""
+    from exojax.eval.run import evaluate_run
+
     return evaluate_run
 
 
@@ -51,8 +51,8 @@ def run(args: argparse.Namespace) -> int:
     cfg = runs.read_config(run_dir)
     stages = parse_stages(args.stages)
     if args.engine is not None and args.out is not None:
-        raise ValueError("--engine evaluates RUN/policy (what `exojax evaluate` reads): leave out --out to check "
-                         "an export")
+        raise ConfigError("--engine evaluates RUN/policy (what `exojax evaluate` reads): leave out --out to check "
+                          "an export")
     if cfg.exojax_version and cfg.exojax_version != __version__:
         print(f"note: {run_dir} was trained with exojax {cfg.exojax_version}, this is {__version__}",
               file=sys.stderr)
@@ -63,8 +63,6 @@ def run(args: argparse.Namespace) -> int:
     print(f"policy {what}: {folder} (checkpoint iteration {step}, {env_steps:,d} env steps)")
     if args.engine is not None:
         evaluate_run = load_evaluate_run()
-        if evaluate_run is None:
-            return 0
         result = evaluate_run(run_dir, stages=stages, controller="policy", engine=args.engine)
         print(f"evaluated {run_dir} with {args.engine}: {summarize(result)}")
         if args.engine == "mujoco":
@@ -72,9 +70,9 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def sim_to_sim(run_dir: Path, stages: tuple[int, ...], result: object) -> str:
+def sim_to_sim(run_dir: Path, stages: tuple[int, ...], result: dict) -> str:
     """MAE per joint, MJX vs native MuJoCo, where both evaluations of RUN/policy exist."""
-    from exojax.pipeline.sweep import eval_overall
+    from exojax.pipeline.runs import eval_overall
 
     lines = []
     for s in stages:
@@ -89,11 +87,6 @@ def sim_to_sim(run_dir: Path, stages: tuple[int, ...], result: object) -> str:
     return "\n".join(lines)
 
 
-def summarize(result: object) -> str:
-    """A short description of evaluate_run's result (its keys, or where it wrote)."""
-    if isinstance(result, dict):
-        for key in ("out_dir", "folder", "path"):
-            if key in result:
-                return str(result[key])
-        return "keys " + ", ".join(map(str, result))
-    return str(result)
+def summarize(result: dict) -> str:
+    """Where evaluate_run's result was written (its `out_dir`)."""
+    return str(result["out_dir"])

@@ -20,7 +20,6 @@ HEAD = ("chunk", "env_steps", "iteration", "updates", "episodes", "episodes_tota
         "episode_length", "reward_mean")
 TAIL = ("terminations", "critic_loss", "actor_loss", "q_mean", "utd", "env_steps_per_s", "updates_per_s",
         "wall_s", "elapsed_s", "compile_s")
-INT_COLUMNS = ("chunk", "env_steps", "iteration", "updates", "episodes", "episodes_total", "terminations")
 
 
 def columns(joints: Sequence[str]) -> list[str]:

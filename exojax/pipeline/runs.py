@@ -179,7 +179,7 @@ def read_run_json(run_dir: str | Path) -> dict[str, Any]:
     try:
         return json.loads(path.read_text())
     except ValueError as err:
-        raise ValueError(f"{path}: not valid JSON: {err}") from None
+        raise ConfigError(f"{path}: not valid JSON: {err}") from None
 
 
 def write_run_json(run_dir: str | Path, info: dict[str, Any]) -> None:
@@ -234,3 +234,21 @@ def read_csv(path: str | Path) -> list[dict[str, str]]:
     """Rows of a CSV file as dicts of strings."""
     with Path(path).open(newline="") as fh:
         return list(csv.DictReader(fh))
+
+
+def eval_overall(result: dict | None, run_dir: Path, stage: int, folder: str = "policy") -> dict[str, float] | None:
+    """{joint: MAE deg} of the stage `stage` overall table of an evaluation of `run_dir`.
+
+    From `result`, `exojax.eval.run.evaluate_run`'s summary ({"out_dir": ..., "stages":
+    {stage: {"overall": rows, ...}}}, rows with joint and mae_deg_mean); with no result, from
+    the CSV it wrote (`run_dir/eval/<folder>/stage<s>_overall.csv`: folder "policy" for MJX,
+    "policy-mujoco" for native MuJoCo), or None where there is none.
+    """
+    if result is not None:
+        rows = result["stages"][stage]["overall"]
+    else:
+        path = Path(run_dir) / "eval" / folder / f"stage{stage}_overall.csv"
+        if not path.is_file():
+            return None
+        rows = read_csv(path)
+    return {str(r["joint"]): float(r["mae_deg_mean"]) for r in rows}

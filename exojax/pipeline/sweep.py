@@ -22,6 +22,8 @@ import time
 from pathlib import Path
 from typing import Any, Sequence
 
+from exojax.config import ConfigError
+
 HELP = "train seeds x a hyperparameter grid as one vmapped program; export, evaluate and summarise every member"
 SUMMARY_COLUMNS = ("source", "joint", "seeds", "mae_deg_mean", "mae_deg_sd")
 
@@ -58,9 +60,9 @@ def parse_seeds(text: str) -> list[int]:
             else:
                 seeds.append(int(part))
         except (TypeError, ValueError):
-            raise ValueError(f"--seeds {text!r}: expected e.g. 0-7, 0,3,5 or 4 (non-negative integers)") from None
+            raise ConfigError(f"--seeds {text!r}: expected e.g. 0-7, 0,3,5 or 4 (non-negative integers)") from None
     if not seeds or any(s < 0 or s >= 2**32 for s in seeds) or len(set(seeds)) != len(seeds):
-        raise ValueError(f"--seeds {text!r}: need distinct non-negative integers below 2^32")
+        raise ConfigError(f"--seeds {text!r}: need distinct non-negative integers below 2^32")
     return seeds
 
 
@@ -84,29 +86,29 @@ def parse_grid(items: Sequence[str], agent: Any) -> list[tuple[str, list[float]]
     seen: set[str] = set()
     for item in items:
         if "=" not in item:
-            raise ValueError(f"--grid {item!r}: expected KEY=V1,V2,... (e.g. agent.actor_lr=1e-3,3e-4)")
+            raise ConfigError(f"--grid {item!r}: expected KEY=V1,V2,... (e.g. agent.actor_lr=1e-3,3e-4)")
         key, raw = (s.strip() for s in item.split("=", 1))
         full = key if key.startswith("agent.") else f"agent.{key}"
         if full not in allowed:
             known = {f.name for f in dataclasses.fields(agent)}
             what = "is not sweepable: it changes the compiled program (run separate `exojax train` runs for it)" \
                 if full.split(".", 1)[1] in known or not key.startswith("agent.") else "is not an agent setting"
-            raise ValueError(f"--grid {key} {what}; sweepable: {', '.join(allowed)}")
+            raise ConfigError(f"--grid {key} {what}; sweepable: {', '.join(allowed)}")
         name = full.split(".", 1)[1]
         if name in seen:
-            raise ValueError(f"--grid {key} is given twice")
+            raise ConfigError(f"--grid {key} is given twice")
         seen.add(name)
         try:
             values = [float(v) for v in raw.split(",") if v.strip()]
         except ValueError:
-            raise ValueError(f"--grid {item!r}: values must be numbers separated by commas") from None
+            raise ConfigError(f"--grid {item!r}: values must be numbers separated by commas") from None
         if not values or len(set(values)) != len(values):
-            raise ValueError(f"--grid {item!r}: need one or more distinct values")
+            raise ConfigError(f"--grid {item!r}: need one or more distinct values")
         for v in values:
             try:
                 agent.replace(**{name: v})
             except ValueError as err:
-                raise ValueError(f"--grid {key}={v:g}: {err}") from None
+                raise ConfigError(f"--grid {key}={v:g}: {err}") from None
         out.append((name, values))
     return out
 
@@ -120,34 +122,6 @@ def members_of(seeds: Sequence[int], grid: Sequence[tuple[str, Sequence[float]]]
         for s in seeds:
             out.append({"member": len(out), "seed": int(s), "point": p, "hparams": dict(zip(names, values))})
     return out
-
-
-def eval_overall(result: Any, member_dir: Path, stage: int, folder: str = "policy") -> dict[str, float] | None:
-    """{joint: MAE deg} of a member's stage `stage` overall table, or None.
-
-    Read from evaluate_run's result ({"stages": {1: {"overall": rows, ...}}}, rows with joint
-    and mae_deg_mean), else from the CSV it writes (`eval/<folder>/stage<s>_overall.csv`; folder
-    "policy" for MJX, "policy-mujoco" for native MuJoCo).
-    """
-    rows = None
-    if isinstance(result, dict):
-        stages = result.get("stages") if isinstance(result.get("stages"), dict) else result
-        for key in (stage, str(stage), f"stage{stage}"):
-            part = stages.get(key)
-            if isinstance(part, dict) and isinstance(part.get("overall"), list):
-                rows = part["overall"]
-                break
-    if rows is None:
-        path = member_dir / "eval" / folder / f"stage{stage}_overall.csv"
-        if not path.is_file():
-            return None
-        from exojax.pipeline.runs import read_csv
-
-        rows = read_csv(path)
-    try:
-        return {str(r["joint"]): float(r["mae_deg_mean"]) for r in rows}
-    except (KeyError, TypeError, ValueError):
-        return None
 
 
 def summarize(members: Sequence[dict[str, Any]], grid_names: Sequence[str]) -> list[dict[str, Any]]:
@@ -216,7 +190,7 @@ def run(args: argparse.Namespace) -> int:
     stages = export_cli.parse_stages(args.stages)
     members = members_of(seeds, grid)
     if args.ensemble and len(members) < 2:
-        raise ValueError(f"--ensemble needs at least 2 members, the sweep has {len(members)}")
+        raise ConfigError(f"--ensemble needs at least 2 members, the sweep has {len(members)}")
     from exojax.pipeline.trainer import check_devices
 
     check_devices(cfg)
@@ -321,19 +295,13 @@ def _run_sweep(out: Path, cfg: Any, seeds: list[int], grid: list[tuple[str, list
 
     results: list[dict[str, Any]] = []
     evaluate_run = load_evaluate_run() if evaluate else None
-    if evaluate and evaluate_run is None:
-        log("evaluation skipped (exojax.eval.run.evaluate_run not available): the summary has training MAE only")
     for i, (mem, d) in enumerate(zip(members, dirs)):
         last = histories[i][-1] if histories[i] else {}
         mae: dict[str, dict[str, float]] = {"train": {j: float(last.get(f"mae_{j}_deg", math.nan)) for j in joints}}
         if evaluate_run is not None:
             res = evaluate_run(d, stages=stages, controller="policy", engine="mjx")
             for s in stages:
-                ov = eval_overall(res, d, s)
-                if ov is None:
-                    log(f"member {i}: no stage {s} overall table found in evaluate_run's result or {d / 'eval'}")
-                else:
-                    mae[f"stage{s}"] = ov
+                mae[f"stage{s}"] = runs.eval_overall(res, d, s)
             log(f"evaluated member {i} (seed {mem['seed']}, {mem['hparams']})")
         results.append({**mem, "mae": mae, "final_return": last.get("episode_return", math.nan)})
 
@@ -364,6 +332,7 @@ def _ensemble_rows(out: Path, dirs: list[Path], stages: tuple[int, ...], evaluat
                    log: Any) -> list[dict[str, Any]]:
     """Combine the members into out/ensemble, evaluate it; its summary rows (source ensemble_stage<s>)."""
     from exojax.pipeline import ensemble as ensemble_lib
+    from exojax.pipeline.runs import eval_overall
 
     folder = out / "ensemble"
     ensemble_lib.write_safely(dirs, folder)
@@ -374,8 +343,8 @@ def _ensemble_rows(out: Path, dirs: list[Path], stages: tuple[int, ...], evaluat
     rows = []
     for s in stages:
         ov = eval_overall(res, folder, s)
-        for j, v in (ov or {}).items():
+        for j, v in ov.items():
             rows.append({**{k: "all" for k in names}, "source": f"ensemble_stage{s}", "joint": j, "seeds": len(dirs),
                          "mae_deg_mean": v, "mae_deg_sd": math.nan})
-        log(f"evaluated the ensemble, stage {s}: " + ", ".join(f"{j} {v:.2f}" for j, v in (ov or {}).items()))
+        log(f"evaluated the ensemble, stage {s}: " + ", ".join(f"{j} {v:.2f}" for j, v in ov.items()))
     return rows

@@ -11,6 +11,8 @@ from collections.abc import Iterator
 from pathlib import Path
 from types import FrameType
 
+from exojax.config import ConfigError
+
 HELP = "train DDPG on an experiment config into a run folder (or --resume an interrupted run)"
 
 
@@ -66,11 +68,11 @@ def run(args: argparse.Namespace) -> int:
     from exojax.pipeline.trainer import check_devices, enable_compile_cache, run_session
 
     if args.stop_after is not None and args.stop_after < 1:
-        raise ValueError(f"--stop-after {args.stop_after}: must be >= 1")
+        raise ConfigError(f"--stop-after {args.stop_after}: must be >= 1")
     if args.resume is not None:
         if args.set or args.seed is not None or args.out is not None:
-            raise ValueError("--resume DIR continues DIR exactly as configured: --set, --seed and --out do not "
-                             "apply (start a new run with --config for other settings)")
+            raise ConfigError("--resume DIR continues DIR exactly as configured: --set, --seed and --out do not "
+                              "apply (start a new run with --config for other settings)")
         run_dir = args.resume
         cfg = runs.read_config(run_dir)
         runs.check_version(cfg, run_dir / runs.CONFIG, __version__)
@@ -82,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
                 cfg = cfg.replace(seed=args.seed)
             except ValueError as err:
                 # Name the option the user typed (not a `seed = N` key of the file or of --set).
-                raise ValueError(str(err).replace(f"seed = {args.seed}", f"--seed {args.seed}", 1)) from None
+                raise ConfigError(str(err).replace(f"seed = {args.seed}", f"--seed {args.seed}", 1)) from None
         check_devices(cfg)
         run_dir, resume = runs.claim_run_dir(cfg, args.out)
         require = False
@@ -101,12 +103,9 @@ def run(args: argparse.Namespace) -> int:
     print(f"run folder: {result.run_dir}  ({result.env_steps:,d}/{result.total_env_steps:,d} env steps, "
           f"{'complete' if result.complete else 'stopped'})")
     if args.evaluate and result.complete:
+        from exojax.eval.run import format_summary
         from exojax.pipeline.export import load_evaluate_run
 
-        evaluate_run = load_evaluate_run()
-        if evaluate_run is not None:
-            from exojax.eval.run import format_summary
-
-            out = evaluate_run(run_dir, stages=tuple(cfg.eval.stages), controller="policy", engine="mjx")
-            print(format_summary(out))
+        out = load_evaluate_run()(run_dir, stages=tuple(cfg.eval.stages), controller="policy", engine="mjx")
+        print(format_summary(out))
     return 0

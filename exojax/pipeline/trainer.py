@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any, Callable, TextIO
 
 from exojax import __version__
-from exojax.config import to_dict
+from exojax.config import ConfigError, to_dict
 from exojax.experiment import ExperimentConfig, make_env, save_resolved, tracked_joints
 from exojax.pipeline import metrics as mlib
 from exojax.pipeline import policy_io
@@ -121,8 +121,8 @@ def check_devices(cfg: ExperimentConfig) -> int:
     for name in ("num_envs", "batch_size", "buffer_size"):
         v = getattr(cfg.agent, name)
         if v % n:
-            raise ValueError(f"agent.{name} = {v} must be a multiple of the {n} XLA devices the batch is split "
-                             f"over (change it, or set EXOJAX_HOST_DEVICES to a divisor)")
+            raise ConfigError(f"agent.{name} = {v} must be a multiple of the {n} XLA devices the batch is split "
+                              f"over (change it, or set EXOJAX_HOST_DEVICES to a divisor)")
     return n
 
 
@@ -140,11 +140,7 @@ def plan(cfg: ExperimentConfig) -> tuple[int, int]:
 def compile_chunk(chunk: Any, state: Any) -> tuple[Callable[[Any], Any], float]:
     """(callable, compile seconds): the chunk compiled ahead of time for `state`'s shapes."""
     t0 = time.perf_counter()
-    fn = getattr(chunk, "_fn", None)  # TrainChunk wraps a jax.pmap; AOT-compile it when possible
-    try:
-        compiled = fn.lower(state).compile()
-    except Exception:  # an agent without AOT lowering: compile happens in the first call instead
-        return chunk, math.nan
+    compiled = chunk._fn.lower(state).compile()  # a TrainChunk wraps a jax.pmap: compile it ahead of time
     return compiled, time.perf_counter() - t0
 
 
@@ -172,8 +168,8 @@ def run_session(run_dir: Path, cfg: ExperimentConfig, *, resume: bool, require_c
     n_dev = jax.device_count()
     info = runs.read_run_json(run_dir)
     if resume and info.get("devices") not in (None, n_dev):
-        raise ValueError(f"{run_dir} was trained on {info['devices']} XLA devices, this process has {n_dev}: "
-                         f"run with EXOJAX_HOST_DEVICES={info['devices']} to resume it")
+        raise ConfigError(f"{run_dir} was trained on {info['devices']} XLA devices, this process has {n_dev}: "
+                          f"run with EXOJAX_HOST_DEVICES={info['devices']} to resume it")
     have_ckpt = resume and ddpg.latest_step(ckdir) is not None
     if require_checkpoint and not have_ckpt:
         raise FileNotFoundError(f"no checkpoint in {ckdir}: nothing to resume (start the run again with "
@@ -206,8 +202,8 @@ def run_session(run_dir: Path, cfg: ExperimentConfig, *, resume: bool, require_c
         state, meta = ddpg.restore(ckdir, state, warn=log)
         step = int(meta.get("step", ddpg.latest_step(ckdir)))
         if meta.get("config") is not None and meta["config"] != to_dict(cfg.agent):
-            raise ValueError(f"checkpoint {ckdir / str(step)} was written with another agent config than "
-                             f"{run_dir / runs.CONFIG}")
+            raise ConfigError(f"checkpoint {ckdir / str(step)} was written with another agent config than "
+                              f"{run_dir / runs.CONFIG}")
         for moved in set_aside(ckdir, step):  # else they would count as the newest, and collide with new saves
             log(f"moved the damaged checkpoint aside to {moved}")
         if not meta.get("has_buffer", True):

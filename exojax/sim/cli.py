@@ -6,7 +6,9 @@ import argparse
 import dataclasses
 from pathlib import Path
 
-HELP = "write the human-exoskeleton MJCF (--xml OUT.xml) or describe it (--describe)"
+from exojax.config import ConfigError
+
+HELP = "write the human-exoskeleton MJCF (--xml OUT.xml), describe it (--describe) or draw it (--figure OUT.png)"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -23,6 +25,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a ModelConfig field")
     parser.add_argument("--xml", type=Path, default=None, help="write the self-contained MJCF here")
     parser.add_argument("--describe", action="store_true", help="print bodies, joints and actuators")
+    parser.add_argument("--figure", type=Path, default=None, metavar="OUT.png",
+                        help="draw the model from the side after 1 s at zero controls (docs/model_standing.png)")
 
 
 def config_from_args(args: argparse.Namespace):
@@ -96,15 +100,15 @@ def describe(model) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Build the model; write and/or describe it."""
+    """Build the model; write, describe and / or draw it."""
     import mujoco
 
     from exojax.sim.model import build_model
 
     cfg = config_from_args(args)
     model = build_model(cfg)
-    if args.xml is None and not args.describe:
-        raise ValueError("nothing to do: give --xml OUT.xml and/or --describe")
+    if args.xml is None and not args.describe and args.figure is None:
+        raise ConfigError("nothing to do: give --xml OUT.xml, --describe and / or --figure OUT.png")
     if args.describe:
         print(describe(model))
     if args.xml is not None:
@@ -113,4 +117,8 @@ def run(args: argparse.Namespace) -> int:
         mujoco.MjModel.from_xml_path(str(args.xml))  # must compile on its own
         print(f"wrote {args.xml} ({model.mj_model.nq} qpos, {model.mj_model.nu} actuators, "
               f"{model.total_mass:.2f} kg)")
+    if args.figure is not None:
+        from exojax.sim.figure import draw_standing
+
+        print(f"wrote {args.figure} ({draw_standing(args.figure, cfg)})")
     return 0

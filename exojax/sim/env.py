@@ -28,6 +28,7 @@ from flax import struct
 from mujoco import mjx
 
 from exojax import gait
+from exojax.config import ConfigError
 from exojax.gait.table import lookup_acceleration
 from exojax.sim import driver
 from exojax.sim.env_config import EnvConfig
@@ -82,15 +83,15 @@ class ExoGaitEnv(Env):
                 extra = gait.load_set(config.extra_desired_set)
                 clash = sorted(set(desired.names) & set(extra.names))
                 if clash:
-                    raise ValueError(f"env.extra_desired_set {config.extra_desired_set!r} repeats pattern names of "
-                                     f"env.desired_set {config.desired_set!r}: {clash[:5]}")
+                    raise ConfigError(f"env.extra_desired_set {config.extra_desired_set!r} repeats pattern names of "
+                                      f"env.desired_set {config.desired_set!r}: {clash[:5]}")
                 self.n_extra_desired = len(extra)
                 desired = gait.PatternSet(desired.patterns + extra.patterns, desired.folder, desired.set)
         # else: an explicit set (evaluation): exactly these patterns, drawn uniformly
         self.desired_set = desired
         self.baseline_set = baseline if baseline is not None else gait.load_set(config.baseline_set)
         if len(self.desired_set) == 0 or len(self.baseline_set) == 0:
-            raise ValueError(f"empty pattern set: desired {config.desired_set!r} or baseline {config.baseline_set!r}")
+            raise ConfigError(f"empty pattern set: desired {config.desired_set!r} or baseline {config.baseline_set!r}")
         self.desired = gait.GaitTable.from_set(self.desired_set)
         self.baseline = gait.GaitTable.from_set(self.baseline_set)
         m = self.model
@@ -106,7 +107,7 @@ class ExoGaitEnv(Env):
         # Control steps per episode, per desired pattern.
         self.episode_lengths = np.rint(np.asarray(self.desired_set.stride_time_s) / self.control_dt).astype(np.int32)
         if (self.episode_lengths < 2).any():
-            raise ValueError(f"stride times {self.desired_set.stride_time_s} are too short for control_dt {self.control_dt}")
+            raise ConfigError(f"stride times {self.desired_set.stride_time_s} are too short for control_dt {self.control_dt}")
 
         m = self.model
         aff, oth = config.affected_side, config.other_side
@@ -120,12 +121,12 @@ class ExoGaitEnv(Env):
         # joint torque = gear x actuator force; ctrlrange caps the force at model limit / gear
         self._exo_gear = float(config.model.exo_gear)
         if config.torque_limit > config.model.exo_torque_limit:
-            raise ValueError(
+            raise ConfigError(
                 f"env.torque_limit = {config.torque_limit} N m exceeds the model's exo actuator limit "
                 f"model.exo_torque_limit = {config.model.exo_torque_limit} N m (it would be clipped silently)")
         user_cap = min(config.model.user_torque_limit)
         if config.user.torque_limit_range[1] > user_cap:
-            raise ValueError(
+            raise ConfigError(
                 f"user.torque_limit_range = {config.user.torque_limit_range}: the upper end exceeds the model's "
                 f"user actuator limit model.user_torque_limit = {config.model.user_torque_limit} N m "
                 f"(raise that too, or the user's torque is clipped silently)")

@@ -1,18 +1,17 @@
 """A picture of the model: MuJoCo's renderer where OpenGL works, else a matplotlib stick figure.
 
-`python -m exojax.sim.figure [OUT.png]` settles the default model in the harness for 1 s
-(all controls zero) and draws it from the side (docs/model_standing.png).
+`exojax model --figure OUT.png` settles the model for 1 s (all controls zero) and draws it
+from the side (docs/model_standing.png is the default model in the harness).
 """
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import mujoco
 import numpy as np
 
-from exojax.sim.model import SIDES, ModelConfig, build_model
+from exojax.sim.model import ModelConfig, build_model
 
 
 def _settled(cfg: ModelConfig, seconds: float = 1.0):
@@ -66,7 +65,8 @@ def stick_figure(model, d, path: Path) -> None:
         ax.plot(*d.xipos[b][[0, 2]], "o", ms=4, mfc="w", mec="r", zorder=5)
     grf = foot_vertical_force_native(model, d)
     cfg = model.cfg
-    ax.set_title(f"exojax sagittal model, harness {cfg.support_fraction:.0%} BWS, zero controls\n"
+    support = f"harness {cfg.support_fraction:.0%} BWS" if cfg.pelvis == "harness" else "pelvis fixed"
+    ax.set_title(f"exojax sagittal model, {support}, zero controls\n"
                  f"{model.total_mass:.1f} kg; floor carries {grf.sum():.0f} N "
                  f"(r {grf[0]:.0f} / l {grf[1]:.0f}) = {grf.sum() / model.body_weight:.0%} BW", fontsize=9)
     ax.text(0.02, 0.97, "red o: segment COMs; blue: exo uprights; black: heel/toe contact spheres",
@@ -81,9 +81,9 @@ def stick_figure(model, d, path: Path) -> None:
     plt.close(fig)
 
 
-def draw_standing(path: Path, cfg: ModelConfig = ModelConfig()) -> str:
-    """Write the standing picture to `path`; returns which method drew it."""
-    model, d = _settled(cfg)
+def draw_standing(path: Path, cfg: ModelConfig | None = None) -> str:
+    """Write the standing picture of `cfg` (default: the default model) to `path`; returns which method drew it."""
+    model, d = _settled(cfg if cfg is not None else ModelConfig())
     img = _try_renderer(model, d)
     path.parent.mkdir(parents=True, exist_ok=True)
     if img is not None:
@@ -93,8 +93,3 @@ def draw_standing(path: Path, cfg: ModelConfig = ModelConfig()) -> str:
         return "mujoco.Renderer"
     stick_figure(model, d, path)
     return "matplotlib stick figure"
-
-
-if __name__ == "__main__":
-    out = Path(sys.argv[1]) if len(sys.argv) > 1 else Path("docs/model_standing.png")
-    print(f"wrote {out} ({draw_standing(out)}; sides {SIDES})")

@@ -17,7 +17,6 @@ fields and in docs/model.md.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Any, Literal
@@ -25,6 +24,7 @@ from typing import Any, Literal
 import mujoco
 import numpy as np
 
+from exojax.config import ConfigError
 from exojax.sim import muscles as musc
 from exojax.sim.inertia import MassPart, box_inertia, combine, fullinertia, rod_inertia
 
@@ -255,7 +255,7 @@ def _visual(body: Any, name: str, a: tuple, b: tuple, radius: float, rgba: tuple
 def build_spec(cfg: ModelConfig = ModelConfig()) -> mujoco.MjSpec:
     """The MjSpec of the model for `cfg` (compile with `.compile()`)."""
     if cfg.tier != "sagittal":
-        raise ValueError(f"tier = {cfg.tier!r}: only 'sagittal' exists")
+        raise ConfigError(f"tier = {cfg.tier!r}: only 'sagittal' exists")
     spec = mujoco.MjSpec()
     spec.modelname = f"exojax_{cfg.tier}_{cfg.pelvis}"
     spec.compiler.degree = False
@@ -455,8 +455,3 @@ def foot_vertical_force_native(model: ExoModel, data: mujoco.MjData) -> np.ndarr
                 world = f6[:3] @ c.frame.reshape(3, 3)
                 out[k] += world[2] if c.geom2 in model.foot_geoms[side] else -world[2]
     return out
-
-
-def replace(cfg: ModelConfig, **changes: Any) -> ModelConfig:
-    """A copy of `cfg` with fields changed (validated again)."""
-    return dataclasses.replace(cfg, **changes)

@@ -23,6 +23,7 @@ import mujoco
 import numpy as np
 
 from exojax import gait
+from exojax.config import ConfigError
 from exojax.gait.table import N_SEGMENTS, spline_coefficients
 from exojax.sim import driver
 from exojax.sim.env_config import EnvConfig
@@ -103,8 +104,8 @@ class NativeExoGaitEnv:
         self._user_every = config.user_substeps
         self._drv_kp, self._drv_kd = driver.joint_gains(config)
         if config.drive == "impedance" and config.driver.feedback != "pd":
-            raise ValueError(f"env.driver.feedback = {config.driver.feedback!r}: the native twin runs the "
-                             "driver's PD law only (computed torque at physics rate is MJX-only)")
+            raise ConfigError(f"env.driver.feedback = {config.driver.feedback!r}: the native twin runs the "
+                              "driver's PD law only (computed torque at physics rate is MJX-only)")
         self.episode_lengths = np.rint(self.desired.stride_time / self.control_dt).astype(np.int32)
         aff, oth = config.affected_side, config.other_side
         self._sides = config.actuated_sides

@@ -13,7 +13,6 @@ process; under jax.distributed each process writes its own `process_<i>` subfold
 from __future__ import annotations
 
 import contextlib
-import json
 import logging
 import sys
 from collections.abc import Callable, Iterator
@@ -25,7 +24,7 @@ import numpy as np
 import orbax.checkpoint as ocp
 
 from exojax.agents.ddpg.state import TrainState
-from exojax.config import to_dict
+from exojax.config import ConfigError, to_dict
 
 
 def _dir(directory: str | Path) -> Path:
@@ -122,8 +121,8 @@ def _read_newest_intact(d: Path, steps: list[int], warn: Callable[[str], None]) 
             warn(f"warning: {'; '.join(bad)}; restored the newest intact checkpoint, {d / str(step)}")
         return step, meta, loaded
     if len(bad) == 1:
-        raise ValueError(bad[0])
-    raise ValueError(f"no intact checkpoint in {d}: " + "; ".join(bad))
+        raise ConfigError(bad[0])
+    raise ConfigError(f"no intact checkpoint in {d}: " + "; ".join(bad))
 
 
 def _read(d: Path, step: int) -> tuple[dict, dict]:
@@ -138,8 +137,8 @@ def _read(d: Path, step: int) -> tuple[dict, dict]:
                 items["buffer"] = ocp.args.StandardRestore()
             loaded = mgr.restore(step, args=ocp.args.Composite(**items))
         except Exception as err:  # orbax raises many types for damaged files
-            raise ValueError(f"checkpoint {where} is unreadable or corrupt ({type(err).__name__}: "
-                             f"{_first_line(err)})") from None
+            raise ConfigError(f"checkpoint {where} is unreadable or corrupt ({type(err).__name__}: "
+                              f"{_first_line(err)})") from None
         finally:
             mgr.close()
     return meta, loaded
@@ -219,8 +218,8 @@ def _fill(template: Any, saved: dict[str, Any], where: Path, part: str) -> Any:
     leaves, treedef = jax.tree.flatten(template)
     needed = [i for i, t in enumerate(leaves) if np.prod(t.shape) > 0]
     if sorted(saved) != [f"{i:05d}" for i in needed]:
-        raise ValueError(f"checkpoint {where}: {part} has {len(saved)} arrays, this train state needs "
-                         f"{len(needed)} (different env, config or code version?)")
+        raise ConfigError(f"checkpoint {where}: {part} has {len(saved)} arrays, this train state needs "
+                          f"{len(needed)} (different env, config or code version?)")
     out = []
     for i, t in enumerate(leaves):
         if np.prod(t.shape) == 0:
@@ -228,26 +227,7 @@ def _fill(template: Any, saved: dict[str, Any], where: Path, part: str) -> Any:
             continue
         v = np.asarray(saved[f"{i:05d}"])
         if v.shape != t.shape or v.dtype != t.dtype:
-            raise ValueError(f"checkpoint {where}: {part} array {i} is {v.dtype}{list(v.shape)}, expected "
-                             f"{t.dtype}{list(t.shape)} (different config or device count?)")
+            raise ConfigError(f"checkpoint {where}: {part} array {i} is {v.dtype}{list(v.shape)}, expected "
+                              f"{t.dtype}{list(t.shape)} (different config or device count?)")
         out.append(jax.device_put(v, t.sharding))
     return jax.tree.unflatten(treedef, out)
-
-
-def load_meta(directory: str | Path, step: int | None = None) -> dict:
-    """The JSON metadata (config, metrics history) of a checkpoint."""
-    d = _dir(directory)
-    with _quiet_orbax():
-        mgr = _manager(d)
-        try:
-            step = mgr.latest_step() if step is None else step
-            if step is None:
-                raise FileNotFoundError(f"no checkpoint in {d}")
-            return mgr.restore(step, args=ocp.args.Composite(meta=ocp.args.JsonRestore()))["meta"]
-        finally:
-            mgr.close()
-
-
-def dumps(meta: dict) -> str:
-    """Pretty JSON of checkpoint metadata."""
-    return json.dumps(meta, indent=2)

@@ -9,7 +9,7 @@ Gradients are averaged over devices with pmean, so parameters stay identical eve
 
 from __future__ import annotations
 
-from typing import Any, Callable
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -63,6 +63,3 @@ def soft_update(target: Any, online: Any, tau: jax.Array) -> Any:
 def pmean(tree: Any, axis_name: str | None) -> Any:
     """Average over devices (no-op without an axis)."""
     return tree if axis_name is None else jax.lax.pmean(tree, axis_name)
-
-
-LossFn = Callable[..., Any]
