@@ -28,15 +28,14 @@ from typing import TYPE_CHECKING, Any, Literal, Sequence
 
 from exojax import __version__
 from exojax.config import ConfigError, apply_overrides, dump_toml, from_dict, load_toml, to_dict
+from exojax.eval.protocol import REPETITIONS, SCALES
+from exojax.gait import JOINTS
 
 if TYPE_CHECKING:  # pragma: no cover
     from exojax.sim.env import ExoGaitEnv
     from exojax.sim.env_config import EnvConfig
 
 CONFIG_VERSION = 1
-# Stage 1 / 2 desired scales of the paper (0.5, 0.6, ..., 1.2); kept in step with
-# exojax.eval.protocol.SCALES (not imported: that module pulls in the gait package).
-PAPER_SCALES: tuple[float, ...] = tuple(round(0.5 + 0.1 * i, 1) for i in range(8))
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+-]*$")
 
 
@@ -82,8 +81,8 @@ class EvalConfig:
     """The evaluation protocol of `exojax evaluate` (paper: 8 scales x 10 repetitions per pattern)."""
 
     seed: int = 0  # seeds the protocol's random baseline / user draws (same on every run)
-    repetitions: int = 10
-    scales: tuple[float, ...] = PAPER_SCALES
+    repetitions: int = REPETITIONS
+    scales: tuple[float, ...] = SCALES
     stages: tuple[int, ...] = (1, 2)
     unseen_set: str = "unseen"  # Stage 2 patterns: a set name under datasets/ or a folder
 
@@ -237,7 +236,7 @@ def make_env(env_cfg: "EnvConfig") -> "ExoGaitEnv":
 def action_names(env_cfg: "EnvConfig") -> list[str]:
     """Names of the policy's actions, in action order: exo_<joint>_<side> (affected side first); on the
     impedance drive with a suffix per driver input: all `.offset` then all `.torque` entries."""
-    names = [f"exo_{j}_{s}" for s in env_cfg.actuated_sides for j in ("hip", "knee", "ankle")]
+    names = [f"exo_{j}_{s}" for s in env_cfg.actuated_sides for j in JOINTS]
     if env_cfg.drive == "torque":
         return names
     kinds = env_cfg.driver.action.split("+")
@@ -261,7 +260,7 @@ def action_scales(env_cfg: "EnvConfig") -> tuple[list[float], str]:
 
 def tracked_joints(env_cfg: "EnvConfig") -> list[str]:
     """Names of the tracked joints in the env's metrics: hip, knee, ankle (+ `<joint>_other`)."""
-    names = ["hip", "knee", "ankle"]
+    names = list(JOINTS)
     if env_cfg.actuated == "both":
-        names += [f"{j}_other" for j in ("hip", "knee", "ankle")]
+        names += [f"{j}_other" for j in JOINTS]
     return names

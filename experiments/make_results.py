@@ -16,10 +16,11 @@ import csv
 import json
 from pathlib import Path
 
+from exojax.gait import JOINTS
+
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "docs" / "results"
 BEGIN, END = "<!-- results:begin -->", "<!-- results:end -->"
-JOINTS = ("hip", "knee", "ankle")
 
 # (label, folder under docs/results) in table order
 ENTRIES = (

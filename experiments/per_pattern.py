@@ -13,7 +13,7 @@ import statistics
 from collections import defaultdict
 from pathlib import Path
 
-JOINTS = ("hip", "knee", "ankle")
+from exojax.gait import JOINTS
 
 
 def main() -> None:

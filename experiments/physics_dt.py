@@ -56,7 +56,7 @@ def main() -> None:
             res = run_protocol(env, prot, C.make(name, env), seed=0)
             row = {"controller": name, "drive": env_cfg.drive,
                    "physics_dt_ms": dt * 1e3, "user_update_dt_ms": upd * 1e3}
-            for j in ("hip", "knee", "ankle"):
+            for j in gait.JOINTS:
                 row[f"mae_{j}_deg"] = float(res.metrics[f"mae_{j}_deg"].mean())
             row["failures"] = int(res.metrics["failure"].sum())
             row["episodes"] = len(prot)

@@ -13,7 +13,7 @@ import pytest
 from brax.envs import get_environment
 
 from exojax.agents import ddpg
-from exojax.sim.wrappers import wrap_for_training
+from exojax.agents.wrappers import wrap_for_training
 
 RANDOM_RETURN = 6.5  # measured: uniform random actions, mean episode length over 250+ episodes
 

@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 
 from exojax import gait
+from exojax.agents.wrappers import AutoResetWrapper
 from exojax.sim.env import EpisodeSpec, ExoGaitEnv
 from exojax.sim.env_config import EnvConfig, ObsConfig
 from exojax.sim.observation import PER_JOINT, observation_layout
-from exojax.sim.wrappers import AutoResetWrapper
 
 N_ENVS = 64
 

@@ -16,9 +16,8 @@ import pytest
 
 from exojax import cli, gait
 from exojax.eval import run as R
+from exojax.gait import JOINTS
 from exojax.sim.env_config import EnvConfig
-
-JOINTS = ("hip", "knee", "ankle")
 
 
 class FakeResult:

@@ -6,7 +6,7 @@ import numpy as np
 from brax.envs.base import Env, State
 
 from exojax.agents.probes import ProbeEnv
-from exojax.sim.wrappers import AutoResetWrapper, has_autoreset, wrap_for_training
+from exojax.agents.wrappers import AutoResetWrapper, has_autoreset, wrap_for_training
 
 
 class Counter(Env):

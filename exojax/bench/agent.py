@@ -76,7 +76,7 @@ def make_task(name: str) -> Any:
     if name == "mjx_pendulum":
         from brax.envs import get_environment
 
-        from exojax.sim.wrappers import wrap_for_training
+        from exojax.agents.wrappers import wrap_for_training
 
         return wrap_for_training(get_environment("inverted_pendulum", backend="mjx"), episode_length=1000)
     raise ValueError(f"unknown task {name!r}; known: pendulum, mjx_pendulum")

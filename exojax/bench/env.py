@@ -40,7 +40,7 @@ def measure_env(batch: int, nsteps: int, repeats: int = 2, drive: str = "torque"
     from exojax.sim.env import ExoGaitEnv
     from exojax.sim.env_config import EnvConfig, UserConfig
     from exojax.sim.model import ModelConfig
-    from exojax.sim.wrappers import AutoResetWrapper
+    from exojax.agents.wrappers import AutoResetWrapper
 
     cfg = EnvConfig(drive=drive, model=ModelConfig(physics_dt=physics_dt), user=UserConfig(update_dt=update_dt))
     env = AutoResetWrapper(ExoGaitEnv(cfg))

@@ -15,6 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
+from exojax.gait import JOINTS
+
 JOINT_TITLES = {"hip": "hip flexion", "knee": "knee flexion", "ankle": "ankle dorsiflexion"}
 
 
@@ -90,7 +92,7 @@ def tracking(rows: list[dict], angle_deg: np.ndarray, goal_deg: np.ndarray, out:
                 ax.plot(pct, angle_deg[i, :n, j], "-", color=colors[si], lw=1.2, label=f"x{s:g}")
         speed = next(r["speed_class"] for r in rows if r["pattern"] == pat)
         axes[pi, 0].set_ylabel(f"{pat}\n({speed}), deg", fontsize=8)
-    for j, name in enumerate(("hip", "knee", "ankle")):
+    for j, name in enumerate(JOINTS):
         axes[0, j].set_title(JOINT_TITLES[name])
         axes[-1, j].set_xlabel("% gait cycle")
     axes[0, 2].legend(fontsize=7, title="scale (solid tracked,\ndashed desired)", title_fontsize=7, loc="best")
@@ -106,7 +108,7 @@ def boxplot(episodes: list[dict], key: str, out: Path, *, title: str, xlabel: st
     plt = _plt()
     groups = list(dict.fromkeys(e[key] for e in episodes))
     fig, axes = plt.subplots(1, 3, figsize=(12, 3.6), squeeze=False)
-    for j, name in enumerate(("hip", "knee", "ankle")):
+    for j, name in enumerate(JOINTS):
         ax = axes[0, j]
         data = [[e[f"mae_{name}_deg"] for e in episodes if e[key] == g] for g in groups]
         ax.boxplot(data, showfliers=True)

@@ -6,13 +6,13 @@ sample standard deviation over episodes (ddof = 1; 0 for a single episode).
 
 from __future__ import annotations
 
-import csv
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
-JOINTS = ("hip", "knee", "ankle")
+from exojax import tabular
+from exojax.gait import JOINTS
 
 
 def _stats(values: np.ndarray) -> tuple[float, float]:
@@ -42,16 +42,16 @@ def grouped(episodes: Sequence[dict], key: str, joints: Sequence[str] = JOINTS) 
     return rows
 
 
+def _cell4(v: object) -> str:
+    return f"{v:.4f}" if isinstance(v, float) else "" if v is None else str(v)
+
+
 def write_csv(path: Path, rows: list[dict]) -> None:
     """Write rows (same keys each) as CSV; floats with 4 decimals."""
     if not rows:
         raise ValueError(f"{path}: no episodes to tabulate")
     path.parent.mkdir(parents=True, exist_ok=True)
-    with path.open("w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        w.writeheader()
-        for r in rows:
-            w.writerow({k: f"{v:.4f}" if isinstance(v, float) else v for k, v in r.items()})
+    tabular.write_csv(path, rows, list(rows[0]), cell=_cell4)
 
 
 def markdown(rows: list[dict], title: str | None = None) -> str:
@@ -59,10 +59,9 @@ def markdown(rows: list[dict], title: str | None = None) -> str:
     if not rows:
         raise ValueError(f"no episodes to tabulate{' for ' + title if title else ''}")
     cols = list(rows[0])
-    fmt = lambda v: f"{v:.2f}" if isinstance(v, float) else str(v)
     lines = [f"### {title}", ""] if title else []
-    lines += ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
-    lines += ["| " + " | ".join(fmt(r[c]) for c in cols) + " |" for r in rows]
+    lines += tabular.markdown_table(cols, ([f"{r[c]:.2f}" if isinstance(r[c], float) else str(r[c]) for c in cols]
+                                           for r in rows))
     return "\n".join(lines) + "\n"
 
 

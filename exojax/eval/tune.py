@@ -30,6 +30,8 @@ from pathlib import Path
 
 import numpy as np
 
+from exojax.gait import JOINTS
+
 TUNE_SEED = 20240611
 PD_KP_GRID = (1200.0, 2400.0, 4800.0, 9600.0, 19200.0)  # N m / rad
 PD_KD_GRID = (5.0, 10.0, 20.0, 40.0)  # N m s / rad
@@ -87,7 +89,7 @@ def grid_search(env, controller: str, *, seed: int = TUNE_SEED, scales=TUNE_SCAL
     for g_i, g in enumerate(grid):
         sl = slice(g_i * n_ep, (g_i + 1) * n_ep)
         row = dict(g)
-        for j in ("hip", "knee", "ankle"):
+        for j in JOINTS:
             row[f"mae_{j}_deg"] = float(res.metrics[f"mae_{j}_deg"][sl].mean())
         row["failures"] = int(res.metrics["failure"][sl].sum())
         row["episodes"] = n_ep
@@ -100,7 +102,7 @@ def _choose(rows: list[dict], gains: tuple[str, ...]) -> dict:
     """Per joint: the lowest gains among failure-free points within 1 % of the joint's best MAE."""
     ok = [r for r in rows if r["failures"] == 0] or rows
     chosen = {}
-    for j in ("hip", "knee", "ankle"):
+    for j in JOINTS:
         best = min(r[f"mae_{j}_deg"] for r in ok)
         near = [r for r in ok if r[f"mae_{j}_deg"] <= 1.01 * best]
         chosen[j] = min(near, key=lambda r: tuple(r[g] for g in gains))
@@ -135,7 +137,7 @@ def grid_search_driver(env_config, controller: str, *, seed: int = TUNE_SEED, sc
         prot = tuning_specs(env, seed=seed, scales=scales, repetitions=repetitions)
         res = run_specs(env, C.make(controller, env), specs_of(prot), seed=seed, batch_size=batch_size)
         row = dict(g)
-        for j in ("hip", "knee", "ankle"):
+        for j in JOINTS:
             row[f"mae_{j}_deg"] = float(res.metrics[f"mae_{j}_deg"].mean())
         row["failures"] = int(res.metrics["failure"].sum())
         row["episodes"] = len(prot)

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from exojax.config import ConfigError
+from exojax.tabular import write_csv
 
 N_SAMPLES = 101  # 0..100 % of the gait cycle, 1 % steps; sample 100 is the next heel strike
 JOINTS = ("hip", "knee", "ankle")
@@ -252,15 +253,12 @@ def write_set(folder: Path, patterns: Sequence[Pattern], decimals: int = 4) -> N
     if len(set(names)) != len(names):
         raise PatternError(f"{folder}: duplicate pattern names {sorted(n for n in names if names.count(n) > 1)}")
     for p in patterns:
-        with open(folder / f"{p.name}.csv", "w", newline="") as fh:
-            fh.write(",".join(PATTERN_COLUMNS) + "\n")
-            for k in range(N_SAMPLES):
-                fh.write(f"{k}," + ",".join(_fmt(v, decimals) for v in p.angles_deg[k]) + "\n")
-    with open(folder / "index.csv", "w", newline="") as fh:
-        w = csv.writer(fh, lineterminator="\n")
-        w.writerow(INDEX_COLUMNS)
-        for p in patterns:
-            w.writerow([p.name, f"{p.name}.csv", _fmt(p.stride_time_s, 4), p.speed_class, p.source, p.subject, p.statistic])
+        rows = [dict(zip(PATTERN_COLUMNS, [str(k), *(_fmt(v, decimals) for v in p.angles_deg[k])]))
+                for k in range(N_SAMPLES)]
+        write_csv(folder / f"{p.name}.csv", rows, PATTERN_COLUMNS, cell=str, lineterminator="\n")
+    index = [dict(zip(INDEX_COLUMNS, [p.name, f"{p.name}.csv", _fmt(p.stride_time_s, 4), p.speed_class, p.source,
+                                      p.subject, p.statistic])) for p in patterns]
+    write_csv(folder / "index.csv", index, INDEX_COLUMNS, cell=str, lineterminator="\n")
 
 
 def _fmt(v: float, decimals: int) -> str:

@@ -15,17 +15,18 @@ No jax import here.
 
 from __future__ import annotations
 
-import csv
 import datetime as _dt
 import json
-import math
 import os
 import socket
 from pathlib import Path
-from typing import Any, Iterable, Sequence
+from typing import Any, Iterable
 
 from exojax.config import ConfigError, to_dict
 from exojax.experiment import ExperimentConfig, load_experiment
+from exojax.tabular import append_csv as append_csv  # the run folder's CSV files (metrics.csv, summary.csv, ...)
+from exojax.tabular import read_csv
+from exojax.tabular import write_csv as write_csv
 
 CONFIG = "config.toml"
 RUN_JSON = "run.json"
@@ -196,44 +197,6 @@ def _json_default(v: Any) -> Any:
     if hasattr(v, "tolist"):
         return v.tolist()
     raise TypeError(f"cannot write {type(v).__name__} to JSON")
-
-
-def _cell(v: Any) -> str:
-    if v is None:
-        return ""
-    if isinstance(v, float):
-        return "" if math.isnan(v) else repr(v)
-    return str(v)
-
-
-def write_csv(path: str | Path, rows: Sequence[dict[str, Any]], columns: Sequence[str]) -> None:
-    """Write rows with a fixed column order (floats at full precision, NaN / None as empty)."""
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    with tmp.open("w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(columns)
-        for r in rows:
-            w.writerow([_cell(r.get(c)) for c in columns])
-    tmp.replace(path)
-
-
-def append_csv(path: str | Path, row: dict[str, Any], columns: Sequence[str]) -> None:
-    """Append one row (the header is written first when the file is new)."""
-    path = Path(path)
-    new = not path.is_file() or path.stat().st_size == 0
-    with path.open("a", newline="") as fh:
-        w = csv.writer(fh)
-        if new:
-            w.writerow(columns)
-        w.writerow([_cell(row.get(c)) for c in columns])
-        fh.flush()
-
-
-def read_csv(path: str | Path) -> list[dict[str, str]]:
-    """Rows of a CSV file as dicts of strings."""
-    with Path(path).open(newline="") as fh:
-        return list(csv.DictReader(fh))
 
 
 def eval_overall(result: dict | None, run_dir: Path, stage: int, folder: str = "policy") -> dict[str, float] | None:

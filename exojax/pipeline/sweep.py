@@ -167,14 +167,18 @@ def summary_markdown(rows: Sequence[dict[str, Any]], grid_names: Sequence[str], 
                             f"{mean:.2f} ± {sd:.2f}")
         if r["joint"] not in joints:
             joints.append(r["joint"])
+    from exojax.tabular import markdown_table
+
     cols = [*grid_names, "source", "seeds", *joints]
-    fmt = lambda v: f"{v:g}" if isinstance(v, float) else str(v)  # noqa: E731
     lines = [f"# {title}", "", "MAE per joint in degrees: mean ± SD across seeds (source train = the last "
              "chunk's training episodes; stage1 / stage2 = the evaluation protocol, deterministic policy; "
-             "ensemble_stage<s> = all members' mean action, one policy).", "",
-             "| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
-    lines += ["| " + " | ".join(fmt(line.get(c, "-")) for c in cols) + " |" for line in table.values()]
+             "ensemble_stage<s> = all members' mean action, one policy).", ""]
+    lines += markdown_table(cols, ([_grid_cell(line.get(c, "-")) for c in cols] for line in table.values()))
     return "\n".join(lines) + "\n"
+
+
+def _grid_cell(v: Any) -> str:
+    return f"{v:g}" if isinstance(v, float) else str(v)
 
 
 def run(args: argparse.Namespace) -> int:

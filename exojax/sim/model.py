@@ -25,11 +25,11 @@ import mujoco
 import numpy as np
 
 from exojax.config import ConfigError
+from exojax.gait import JOINTS
 from exojax.sim import muscles as musc
 from exojax.sim.inertia import MassPart, box_inertia, combine, fullinertia, rod_inertia
 
 SIDES = ("r", "l")
-JOINTS = ("hip", "knee", "ankle")
 GRAVITY = 9.81
 
 # --- Gait2392 geometry (OpenSim's Gait2392 model), MuJoCo frame -------------------------

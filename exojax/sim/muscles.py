@@ -44,8 +44,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-JOINTS = ("hip", "knee", "ankle")
-
 # MuJoCo's default operating range of normalised length (only the active force uses it).
 OPERATING_RANGE = (0.75, 1.05)
 # Thelen 2003 passive parameters shared by every Gait2392 / Gait10dof18musc muscle.

@@ -21,9 +21,9 @@ and the left foot (body weights).
 
 from __future__ import annotations
 
+from exojax.gait import JOINTS
 from exojax.sim.env_config import EnvConfig
 
-JOINTS = ("hip", "knee", "ankle")
 PER_JOINT = (
     ("exo_torque", "fraction of torque limit"),
     ("exo_velocity", "rad/s"),

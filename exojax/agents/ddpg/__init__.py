@@ -14,7 +14,7 @@ Public API:
 - `sweep(env, config, *, seeds, num_env_steps, hparams=None)`: many members as one vmapped program.
 
 Envs: a single (unbatched) brax Env; the trainer vmaps it and puts
-`exojax.sim.wrappers.AutoResetWrapper` on top if it is missing. Time-limit truncation
+`exojax.agents.wrappers.AutoResetWrapper` on top if it is missing. Time-limit truncation
 (`info["truncation"]`) bootstraps, termination does not.
 
 Devices: the chunk is a `jax.pmap` over all local devices (and, under `jax.distributed`,

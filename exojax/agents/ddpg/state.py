@@ -21,7 +21,7 @@ from exojax.agents.ddpg import networks
 from exojax.agents.ddpg import normalizer as norm_lib
 from exojax.agents.ddpg.config import SWEEPABLE, Config
 from exojax.agents.ddpg.losses import ADAM
-from exojax.sim.wrappers import AutoResetWrapper, has_autoreset
+from exojax.agents.wrappers import AutoResetWrapper, has_autoreset
 
 AXIS = "devices"
 # Key streams: fold_in(root, constant). Fixed constants (not a split count), so adding a new
