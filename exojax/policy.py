@@ -158,7 +158,8 @@ class Ensemble:
         self.folder = folder
         self.members = members
         self.obs_size, self.action_size = members[self.widest].obs_size, first.action_size
-        self.action_scale, self.action_names, self.action_unit = first.action_scale, first.action_names, first.action_unit
+        self.action_scale, self.action_names = first.action_scale, first.action_names
+        self.action_unit = first.action_unit
         if any(m.action_expo != first.action_expo for m in members):
             raise ValueError("ensemble members drive with different action curves (manifest drive.action_expo)")
         self.action_expo = first.action_expo

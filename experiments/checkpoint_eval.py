@@ -73,7 +73,8 @@ def main(argv: list[str] | None = None) -> int:
     print("| iteration | env steps | actor | stage | hip | knee | ankle |")
     print("|---|---|---|---|---|---|---|")
     for it, env_steps, actor, stage, mae in rows:
-        print(f"| {it} | {env_steps:,d} | {actor} | {stage} | {mae['hip']:.2f} | {mae['knee']:.2f} | {mae['ankle']:.2f} |")
+        print(f"| {it} | {env_steps:,d} | {actor} | {stage} | {mae['hip']:.2f} | {mae['knee']:.2f} | "
+              f"{mae['ankle']:.2f} |")
     return 0
 
 

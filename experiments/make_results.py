@@ -46,7 +46,8 @@ ABLATIONS = (
     ("+ 128 individual training curves (`desired_trials`), half the episodes", "ablations/desired_trials"),
     ("continued to 2 M env steps (resumed from the 1 M run)", "ablations/steps_2m"),
     ("+ residual on the PD prior (`[env.residual]`, scale 0.5)", "ablations/residual_pd"),
-    ("200 Hz control (`control_dt` 0.005, gamma 0.995, preview 2/4/8 steps: same horizons in s)", "ablations/control_200hz"),
+    ("200 Hz control (`control_dt` 0.005, gamma 0.995, preview 2/4/8 steps: same horizons in s)",
+     "ablations/control_200hz"),
     ("ankle reward weight 2 (`env.joint_weights` 1 / 1 / 2)", "ablations/ankle_weight2"),
     ("exploration noise sigma 0.1 (`agent.noise_sigma`, paper 0.3)", "ablations/noise_sigma01"),
     ("+ residual on a soft PD prior at the ankle alone (kp 600, kd 5, ankle scale 0.5; hip / knee plain)",
@@ -87,7 +88,10 @@ def stage_table(stage: int) -> list[str]:
         if row is not None:
             lines.append(f"| {label} | {row['hip']} | {row['knee']} | {row['ankle']} | {row['episodes']} |")
     p = PAPER[stage]
-    fmt = lambda v: "n/a" if v is None else f"{v:.2f}"
+
+    def fmt(v: float | None) -> str:
+        return "n/a" if v is None else f"{v:.2f}"
+
     lines.append(f"| Rose et al. 2021, their OpenSim simulator (text) | {fmt(p['hip'])} | {fmt(p['knee'])} | "
                  f"{fmt(p['ankle'])} | 400 |")
     return lines
@@ -278,7 +282,8 @@ def build() -> str:
             out += [intro, ""] + seeds + [""]
     ablations = ablation_table()
     if ablations:
-        out += ["Ablations of the with-phase default (mean MAE, deg; `docs/results/ablations/`):", ""] + ablations + [""]
+        out += ["Ablations of the with-phase default (mean MAE, deg; `docs/results/ablations/`):", "",
+                *ablations, ""]
     info = run_info_lines()
     if info:
         out += ["Training cost:", ""] + info + [""]

@@ -14,7 +14,7 @@ import argparse
 import shutil
 from pathlib import Path
 
-from publish_run import fresh_output  # noqa: E402  (experiments/ is on sys.path when run as a script)
+from publish_run import fresh_output  # experiments/ is on sys.path when run as a script
 
 
 def main() -> None:

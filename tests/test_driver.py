@@ -110,7 +110,8 @@ def test_driver_torque_is_the_law_by_hand(one_step, damping):
     d0 = s0.pipeline_state
     q0 = np.asarray(d0.qpos[env._q_aff], np.float64)
     v0 = np.asarray(d0.qvel[env._v_aff], np.float64)
-    q_goal, v_goal = (np.asarray(x, np.float64) for x in env._tracked_goal(spec, env.physics_dt / s0.info["stride_time"]))
+    q_goal, v_goal = (np.asarray(x, np.float64)
+                      for x in env._tracked_goal(spec, env.physics_dt / s0.info["stride_time"]))
     off = np.deg2rad(2.0) * action[:3]
     tau_ff = 30.0 * action[3:]
     want = np.clip(np.asarray(KP) * (q_goal + off - q0) + np.asarray(KD) * (v_goal - v0) + tau_ff, -220.0, 220.0)

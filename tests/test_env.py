@@ -97,7 +97,9 @@ def test_step_is_traced_once_and_stays_finite_over_300_steps(env, compiled):
 
 
 def _spec(env, desired_index, baseline_index, n, scale=1.0, bscale=1.0):
-    f = lambda v, dt=jnp.float32: jnp.full((n,), v, dt)
+    def f(v, dt=jnp.float32):
+        return jnp.full((n,), v, dt)
+
     u = env.config.user
     return EpisodeSpec(
         desired_index=f(desired_index, jnp.int32),
@@ -135,7 +137,7 @@ def test_exo_has_authority_over_the_user(env, compiled):
     for name in ("zero", "pd"):
         states = compiled["reset_to"](_spec(env, d_idx, 0, n), keys)
         q_hist, err = [], []
-        for k in range(length):
+        for _ in range(length):
             a = jnp.zeros((n, 3)) if name == "zero" else _pd_action(env, states.obs)
             states = compiled["step"](states, a)
             names = [e["name"] for e in env.observation_layout]

@@ -129,7 +129,8 @@ def test_cli_native_run_writes_every_table_and_figure(tmp_path, capsys):
     assert "Overall MAE (deg)" in md and "very_slow" in md and "physics failures: 0" in md
     with (out / "stage1_episodes.csv").open() as fh:
         ep = list(csv.DictReader(fh))
-    assert len(ep) == 5 and float(ep[0]["exo_torque_hip_mean_abs"]) == 0.0 and float(ep[0]["user_torque_hip_mean_abs"]) > 0
+    assert len(ep) == 5 and float(ep[0]["exo_torque_hip_mean_abs"]) == 0.0
+    assert float(ep[0]["user_torque_hip_mean_abs"]) > 0
 
 
 def test_evaluate_run_reads_the_run_folder_and_writes_under_eval(tmp_path):

@@ -75,7 +75,8 @@ def mjx_results(setup):
         specs.append(base)
     cat = lambda *xs: np.concatenate(xs)  # noqa: E731
     params = {"sel": cat(*sel), "pd": jax.tree_util.tree_map(cat, *pd_p),
-              "ct": per_episode_params(ct.params, n * len(CASES)), "pol": per_episode_params(pol.params, n * len(CASES))}
+              "ct": per_episode_params(ct.params, n * len(CASES)),
+              "pol": per_episode_params(pol.params, n * len(CASES))}
     specs = jax.tree_util.tree_map(cat, *specs)
     # Every case starts episode i from the same state (key index i).
     res = {}
@@ -106,7 +107,8 @@ def test_accuracy_ordering_zero_pd_computed_torque(setup, mjx_results):
     mae = {c: mjx_results[c]["mae"].mean(0) for c in CASES}
     small = np.asarray(setup["prot"].desired_scale) < 0.75
     for c in CASES:
-        print(f"{c}: MAE hip/knee/ankle {mae[c].round(2)}, scale 0.5 only {mjx_results[c]['mae'][small].mean(0).round(2)}")
+        print(f"{c}: MAE hip/knee/ankle {mae[c].round(2)}, "
+              f"scale 0.5 only {mjx_results[c]['mae'][small].mean(0).round(2)}")
     # No exo torque: the user walks their own baseline, several degrees off the desired gait.
     assert (mae["zero"] > 3.0).all()
     # Both baselines track far better than no exo, on every joint.

@@ -169,7 +169,8 @@ def test_index_columns_are_the_contract() -> None:
     assert INDEX_COLUMNS == ("name", "file", "stride_time_s", "speed_class", "source", "subject", "statistic")
     header = _rows(datasets_dir() / "desired" / "index.csv")[0]
     assert tuple(header) == INDEX_COLUMNS
-    assert _rows(datasets_dir() / "desired" / "very_slow_mean.csv")[0] == ["percent", "hip_deg", "knee_deg", "ankle_deg"]
+    header = _rows(datasets_dir() / "desired" / "very_slow_mean.csv")[0]
+    assert header == ["percent", "hip_deg", "knee_deg", "ankle_deg"]
 
 
 def test_pattern_constructor_validates() -> None:

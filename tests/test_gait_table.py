@@ -128,7 +128,8 @@ def test_scale() -> None:
     q = jnp.array([0.4, -0.2, 0.1])
     np.testing.assert_allclose(scale(q, 0.5), [0.2, -0.1, 0.05], rtol=1e-6)
     s = jnp.array([0.5, 1.2])
-    np.testing.assert_allclose(jax.vmap(scale, in_axes=(None, 0))(q, s), np.outer([0.5, 1.2], [0.4, -0.2, 0.1]), rtol=1e-6)
+    np.testing.assert_allclose(jax.vmap(scale, in_axes=(None, 0))(q, s), np.outer([0.5, 1.2], [0.4, -0.2, 0.1]),
+                               rtol=1e-6)
 
 
 def test_jit_vmap_over_envs(desired) -> None:

@@ -144,7 +144,8 @@ def test_no_layer_imports_a_later_layer():
             if rt > r:
                 via = "" if rank(t) is not None else f" (which reaches the {LAYERS[rt]} layer)"
                 bad.append(f"{name} imports {t}{via}")
-    assert not bad, "imports against the layer order gait -> sim -> agents -> eval -> pipeline -> cli:\n" + "\n".join(bad)
+    order = " -> ".join(LAYERS)
+    assert not bad, f"imports against the layer order {order}:\n" + "\n".join(bad)
 
 
 def test_the_agents_and_the_gait_package_do_not_import_upward():

@@ -204,7 +204,8 @@ def test_xml_is_self_contained(tmp_path, default):
     path = tmp_path / "model.xml"
     path.write_text(default.xml)
     m = mujoco.MjModel.from_xml_path(str(path))
-    assert (m.nq, m.nv, m.nu, m.na) == (default.mj_model.nq, default.mj_model.nv, default.mj_model.nu, default.mj_model.na)
+    d = default.mj_model
+    assert (m.nq, m.nv, m.nu, m.na) == (d.nq, d.nv, d.nu, d.na)
     np.testing.assert_allclose(m.body_mass, default.mj_model.body_mass, rtol=1e-5)
     np.testing.assert_allclose(m.body_gravcomp, default.mj_model.body_gravcomp, rtol=1e-5)
     np.testing.assert_allclose(m.actuator_lengthrange, default.mj_model.actuator_lengthrange, atol=1e-6)

@@ -39,7 +39,7 @@ def test_native_reset_reproduces_the_mjx_start(envs):
     states = jax.jit(jax.vmap(env.reset_to))(jax.tree_util.tree_map(jnp.asarray, specs), keys)
     assert native.observation_layout == env.observation_layout
     for i in range(len(prot)):
-        spec = jax.tree_util.tree_map(lambda x: x[i], specs)
+        spec = jax.tree_util.tree_map(lambda x, i=i: x[i], specs)
         obs = native.reset_to(spec, *reset_noise(keys[i], env.config))
         np.testing.assert_allclose(native.data.qpos, np.asarray(states.pipeline_state.qpos[i]), atol=2e-5)
         np.testing.assert_allclose(native.data.qvel, np.asarray(states.pipeline_state.qvel[i]), atol=2e-5)

@@ -87,7 +87,8 @@ def _write_policy(folder: Path, env, prior, kernels):
 def test_zero_residual_is_the_pd_baseline(env, tmp_path):
     n = env.observation_size
     _write_policy(tmp_path, env, residual_prior(env, CFG.residual),
-                  [(np.zeros((n, 8), np.float32), np.zeros(8, np.float32)), (np.zeros((8, 3), np.float32), np.zeros(3, np.float32))])
+                  [(np.zeros((n, 8), np.float32), np.zeros(8, np.float32)),
+                   (np.zeros((8, 3), np.float32), np.zeros(3, np.float32))])
     obs = _obs(env, 40, seed=3)
     pd = controllers.pd(env)
     want = np.stack([np.asarray(pd(jnp.asarray(o), None)) for o in obs])

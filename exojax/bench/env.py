@@ -34,7 +34,6 @@ def measure_env(batch: int, nsteps: int, repeats: int = 2, drive: str = "torque"
                 update_dt: float = 0.005) -> dict:
     """Env control steps/s (random actions, auto-reset on) for `batch` envs, compile apart."""
     import jax
-    import jax.numpy as jnp
     import numpy as np
 
     from exojax.sim.env import ExoGaitEnv

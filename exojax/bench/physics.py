@@ -50,7 +50,6 @@ class MjxResult:
 def measure_mjx(overrides: dict, batch: int, nsteps: int, repeats: int = 2) -> MjxResult:
     """MJX physics steps/s for `batch` envs (in this process: jax must not be configured yet)."""
     import jax
-    import jax.numpy as jp
     import numpy as np
     from mujoco import mjx
 

@@ -27,7 +27,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("run_dir", nargs="?", type=Path, help="training run folder (config.toml, policy/)")
     parser.add_argument("--stage", choices=("1", "2", "all"), default="all", help="protocol stage (default: all)")
     parser.add_argument("--patterns", type=Path, default=None,
-                        help="pattern folder (dataset format): replaces the unseen set in stage 2, the desired set in stage 1")
+                        help="pattern folder (dataset format): replaces the unseen set in stage 2, the desired set in "
+                             "stage 1")
     parser.add_argument("--timing", choices=("assigned", "own"), default=None,
                         help="stage 2 stride times: assigned = the paper's protocol, each pattern assigned to a "
                              "speed class by rank of its stride time and run at that class's stride time; own = "

@@ -123,7 +123,8 @@ def computed_torque(env, wn=CT_WN, zeta=CT_ZETA, *, lookahead: float = CT_LOOKAH
     v_idx = jnp.asarray(np.concatenate([env.model.qvel_joint[s] for s in sides]))
     dt = float(env.dt)
     wn_a = _per_action(env, wn)
-    params = {"kp": wn_a**2, "kd": 2.0 * _per_action(env, zeta) * wn_a, "lookahead": jnp.asarray(lookahead, jnp.float32)}
+    params = {"kp": wn_a**2, "kd": 2.0 * _per_action(env, zeta) * wn_a,
+              "lookahead": jnp.asarray(lookahead, jnp.float32)}
 
     def fn(params, obs, state):
         d = state.pipeline_state

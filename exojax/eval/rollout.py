@@ -191,12 +191,12 @@ def run_specs(env, controller: Controller, specs: EpisodeSpec, *, seed: int, bat
     for start in range(0, n, batch):
         idx = np.arange(start, start + batch)
         idx = np.minimum(idx, n - 1)  # pad the last batch with repeats, dropped below
-        shard = lambda x: np.asarray(x)[idx].reshape((n_dev, per_dev) + np.shape(x)[1:])  # noqa: E731
+        shard = lambda x, idx=idx: np.asarray(x)[idx].reshape((n_dev, per_dev) + np.shape(x)[1:])  # noqa: E731
         p = jax.tree_util.tree_map(shard, params) if params_per_episode else params
         out = fn(p, jax.tree_util.tree_map(shard, specs), shard(keys))
         out = jax.tree_util.tree_map(lambda x: np.asarray(x).reshape((batch,) + x.shape[2:]), out)
         take = min(batch, n - start)
-        chunks.append(jax.tree_util.tree_map(lambda x: x[:take], out))
+        chunks.append(jax.tree_util.tree_map(lambda x, take=take: x[:take], out))
         if progress is not None:
             progress(start + take, n)
     acc, ang, goal, exo = jax.tree_util.tree_map(lambda *xs: np.concatenate(xs), *chunks)

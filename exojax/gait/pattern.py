@@ -231,7 +231,8 @@ def read_pattern_csv(path: Path) -> np.ndarray:
                 raise PatternError(f"{path}, line {line}: empty row")
             if len(rec) != len(PATTERN_COLUMNS):
                 raise PatternError(f"{path}, line {line}: {len(rec)} fields, expected {len(PATTERN_COLUMNS)}")
-            values.append([_parse_float(c, f"{path}, line {line}, column {col}") for c, col in zip(rec, PATTERN_COLUMNS)])
+            values.append([_parse_float(c, f"{path}, line {line}, column {col}")
+                           for c, col in zip(rec, PATTERN_COLUMNS)])
     if len(values) != N_SAMPLES:
         raise PatternError(f"{path}: {len(values)} data rows, expected {N_SAMPLES} (0..100 % in 1 % steps)")
     arr = np.array(values, dtype=np.float64)

@@ -116,7 +116,8 @@ def build(members: list[Path], folder: Path) -> dict[str, Any]:
     seeds = ", ".join(str(c.seed) for c in cfgs)
     shared = "env and eval are every member's" if "observation_member" not in manifest else \
         "env and eval are every member's but env.obs, where this member observes the most"
-    head = (f"# exojax ensemble of {len(members)} runs (seeds {seeds}), the mean of their actions; see policy/manifest.json.\n"
+    head = (f"# exojax ensemble of {len(members)} runs (seeds {seeds}), the mean of their actions; "
+            "see policy/manifest.json.\n"
             f"# Below: member {wide}'s resolved config ({members[wide] / runs.CONFIG}); {shared}.\n")
     (folder / runs.CONFIG).write_text(head + (members[wide] / runs.CONFIG).read_text())
     return manifest

@@ -33,7 +33,8 @@ def manifest_extra(cfg: ExperimentConfig, env: Any, *, step: int, env_steps: int
             "law": "tau = clip(kp (q_goal(t) + offset - q) + kd (v_goal(t) - v) + tau_ff, +-torque_limit_nm), "
                    "every physics step; q_goal, v_goal: the scaled desired trajectory at the step's end; "
                    "offset, tau_ff = action scale * ((1 - action_expo) a + action_expo a^3)",
-            "action": e.driver.action, "action_expo": float(e.driver.action_expo), "kp": list(np.tile(e.driver.kp, len(e.actuated_sides))),
+            "action": e.driver.action, "action_expo": float(e.driver.action_expo),
+            "kp": list(np.tile(e.driver.kp, len(e.actuated_sides))),
             "kd": list(np.tile(e.driver.kd, len(e.actuated_sides))), "physics_dt_s": float(e.model.physics_dt),
         }
     return extra | {

@@ -287,7 +287,7 @@ def _run_sweep(out: Path, cfg: Any, seeds: list[int], grid: list[tuple[str, list
 
     step = done
     for i, (mc, d) in enumerate(zip(member_cfgs, dirs)):
-        mstate = jax.tree.map(lambda x: x[:, i], state)  # (devices, ...) layout of a single run
+        mstate = jax.tree.map(lambda x, i=i: x[:, i], state)  # (devices, ...) layout of a single run
         ddpg.save(d / runs.CHECKPOINTS, mstate, config=mc.agent, metrics=histories[i],
                   keep=cfg.train.keep_checkpoints, save_buffer=cfg.train.save_buffer)
         params = ddpg.unreplicate(mstate.params)

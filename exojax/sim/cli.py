@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import dataclasses
 from pathlib import Path
 
 from exojax.config import ConfigError
@@ -21,7 +20,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--iterations", type=int, default=None, help="solver iterations")
     parser.add_argument("--ls-iterations", type=int, default=None, help="line-search iterations")
     parser.add_argument("--integrator", choices=["implicitfast", "Euler", "RK4"], default=None)
-    parser.add_argument("--config", type=Path, default=None, help="TOML file with a [model] table or bare ModelConfig keys")
+    parser.add_argument("--config", type=Path, default=None,
+                        help="TOML file with a [model] table or bare ModelConfig keys")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a ModelConfig field")
     parser.add_argument("--xml", type=Path, default=None, help="write the self-contained MJCF here")
     parser.add_argument("--describe", action="store_true", help="print bodies, joints and actuators")
@@ -72,7 +72,8 @@ def describe(model) -> str:
     for b in range(1, m.nbody):
         com = m.body_ipos[b]
         lines.append(f"  {name(mujoco.mjtObj.mjOBJ_BODY, b):10s} mass {m.body_mass[b]:8.4f} kg  "
-                     f"COM ({com[0]:+.4f} {com[1]:+.4f} {com[2]:+.4f}) m  principal I ({m.body_inertia[b][0]:.4f} {m.body_inertia[b][1]:.4f} {m.body_inertia[b][2]:.4f}) kg m^2")
+                     f"COM ({com[0]:+.4f} {com[1]:+.4f} {com[2]:+.4f}) m  principal I "
+                     f"({m.body_inertia[b][0]:.4f} {m.body_inertia[b][1]:.4f} {m.body_inertia[b][2]:.4f}) kg m^2")
     lines.append("\njoints:")
     for j in range(m.njnt):
         kind = "slide" if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_SLIDE else "hinge"
@@ -94,8 +95,8 @@ def describe(model) -> str:
             tgt = name(mujoco.mjtObj.mjOBJ_JOINT, target)
             lo, hi = m.actuator_ctrlrange[a]
             flo, fhi = m.actuator_forcerange[a]
-            lines.append(f"  {name(mujoco.mjtObj.mjOBJ_ACTUATOR, a):14s} motor on {tgt}: gear {m.actuator_gear[a, 0]:g}, "
-                         f"ctrl {lo:+.1f} .. {hi:+.1f}, force {flo:+.1f} .. {fhi:+.1f}")
+            lines.append(f"  {name(mujoco.mjtObj.mjOBJ_ACTUATOR, a):14s} motor on {tgt}: "
+                         f"gear {m.actuator_gear[a, 0]:g}, ctrl {lo:+.1f} .. {hi:+.1f}, force {flo:+.1f} .. {fhi:+.1f}")
     return "\n".join(lines)
 
 

@@ -107,7 +107,8 @@ class ExoGaitEnv(Env):
         # Control steps per episode, per desired pattern.
         self.episode_lengths = np.rint(np.asarray(self.desired_set.stride_time_s) / self.control_dt).astype(np.int32)
         if (self.episode_lengths < 2).any():
-            raise ConfigError(f"stride times {self.desired_set.stride_time_s} are too short for control_dt {self.control_dt}")
+            raise ConfigError(f"stride times {self.desired_set.stride_time_s} are too short for control_dt "
+                              f"{self.control_dt}")
 
         m = self.model
         aff, oth = config.affected_side, config.other_side
@@ -186,7 +187,10 @@ class ExoGaitEnv(Env):
         """Draw an episode: desired pattern and scale, baseline and scale, user strength."""
         c = self.config
         k = jax.random.split(rng, 7)
-        u = lambda key, lohi: jax.random.uniform(key, (), minval=lohi[0], maxval=lohi[1])
+
+        def u(key: jax.Array, lohi: tuple[float, float]) -> jax.Array:
+            return jax.random.uniform(key, (), minval=lohi[0], maxval=lohi[1])
+
         n_main = len(self.desired_set) - self.n_extra_desired
         desired_index = jax.random.randint(k[0], (), 0, n_main)
         if self.n_extra_desired:  # own key stream: without extras the draws stay as they were
@@ -487,7 +491,8 @@ class ExoGaitEnv(Env):
         qdd_goal = self._tracked_goal_acceleration(spec, phase)
         a_ref = qdd_goal + self._ct_kp * (q_goal - q) + self._ct_kd * (v_goal - v)
         known = ctrl.at[self._exo_act].set(0.0) if c.driver.feedback == "oracle" else jnp.zeros_like(ctrl)
-        tau = driver.computed_torque(self.mjx_model, d.replace(ctrl=known), self._v_tracked, a_ref, CT_PROBE_NM) + tau_ff
+        tau = driver.computed_torque(self.mjx_model, d.replace(ctrl=known), self._v_tracked, a_ref,
+                                     CT_PROBE_NM) + tau_ff
         tau = jnp.where(jnp.isfinite(tau), tau, 0.0)
         if c.driver.damping == "explicit":
             tau = jnp.clip(tau, -c.torque_limit, c.torque_limit)

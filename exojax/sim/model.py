@@ -193,7 +193,8 @@ class ModelConfig:
             lo, hi = getattr(self, name)
             if not -180 < lo < 0 < hi < 180:
                 raise ValueError(f"{name} = {(lo, hi)}: need -180 < low < 0 < high < 180")
-        for name in ("pelvis_tilt_stiffness", "pelvis_tilt_damping", "pelvis_tx_damping", "fixed_clearance", "friction"):
+        for name in ("pelvis_tilt_stiffness", "pelvis_tilt_damping", "pelvis_tx_damping", "fixed_clearance",
+                     "friction"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} = {getattr(self, name)}: must be >= 0")
 
@@ -337,7 +338,7 @@ def build_spec(cfg: ModelConfig = ModelConfig()) -> mujoco.MjSpec:
 
     gear = cfg.exo_gear
     for side in SIDES:
-        for j, joint in enumerate(JOINTS):
+        for joint in JOINTS:
             lim = cfg.exo_torque_limit / gear
             a = spec.add_actuator(name=f"exo_{joint}_{side}", target=f"{joint}_{side}",
                                   trntype=mujoco.mjtTrn.mjTRN_JOINT)

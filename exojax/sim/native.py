@@ -2,9 +2,10 @@
 
 Same model (the very MjModel MJX runs, `driver.driven_model`), same control step (exo torque
 held for `n_substeps` physics steps, or the impedance driver's law at every physics step; the
-user's PD toward their targets recomputed every `user.update_dt`), same observation layout, reward, metrics and episode specs; float64 throughout
-(MJX runs float32). It lets an exported numpy policy (`exojax.policy.load`) drive the
-plain MuJoCo that users take away, and checks that what was learnt in MJX holds there.
+user's PD toward their targets recomputed every `user.update_dt`), same observation layout,
+reward, metrics and episode specs; float64 throughout (MJX runs float32). It lets an exported
+numpy policy (`exojax.policy.load`) drive the plain MuJoCo that users take away, and checks
+that what was learnt in MJX holds there.
 
 Episode specs are `exojax.sim.env.EpisodeSpec`-like objects of scalars (or plain dicts
 with the same keys). `reset_to(spec, noise_q, noise_v)` takes the reset noise explicitly
@@ -191,7 +192,8 @@ class NativeExoGaitEnv:
         v_before = self._tracked(d.qvel, velocity=True)
         d.ctrl[:] = 0.0
         if c.drive == "torque":
-            d.ctrl[self._exo_act] = np.clip(np.asarray(action, np.float64), -1.0, 1.0) * (c.torque_limit / c.model.exo_gear)
+            d.ctrl[self._exo_act] = (np.clip(np.asarray(action, np.float64), -1.0, 1.0)
+                                     * (c.torque_limit / c.model.exo_gear))
         else:
             offset, tau_ff = driver.split_action(np.asarray(action, np.float64), c, np)
         lim = s["user_torque_limit"]
