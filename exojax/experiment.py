@@ -60,9 +60,9 @@ class TrainConfig:
     # Progress display: a tqdm bar on a terminal, periodic lines otherwise ("auto").
     progress: Literal["auto", "bar", "lines", "none"] = "auto"
     # Which actor the exported policy is: the online actor, or the target actor (the
-    # Polyak average of the online one over the last ~1 / tau actor updates). Measured on
-    # default.toml's run (3 checkpoints, Stage 1 / 2): the target actor tracked better on
-    # hip and knee at every checkpoint, e.g. Stage 1 hip 0.54 vs 0.72 deg at the end.
+    # Polyak average of the online one over the last ~1 / tau actor updates, so it is less
+    # tied to the last updates' noise). The comparison: docs/results/README.md (Ablations,
+    # `online_actor`); experiments/checkpoint_eval.py measures both actors per checkpoint.
     export_actor: Literal["online", "target"] = "online"
 
     def __post_init__(self) -> None:

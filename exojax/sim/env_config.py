@@ -94,10 +94,10 @@ class AugmentConfig:
     new one: a blend (1 - w) * a + w * b of two patterns of the set (w uniform in [0, 1],
     stride time blended the same way) plus a constant offset per joint, uniform in
     +-`offset_deg`, then scaled as usual. Fifteen training patterns teach a policy those
-    fifteen curves; unseen people differ in shape and in their neutral posture (measured:
-    the Stage 2 patterns with the largest errors sit 5-15 deg off the training set's hip
-    and ankle ranges), so the policy has to learn to track curves it has not memorised.
-    Evaluation specs never carry augmentation.
+    fifteen curves; unseen people differ in shape and in their neutral posture (the Stage 2
+    patterns with the largest errors lie outside the training set's hip and ankle ranges),
+    so the policy has to learn to track curves it has not memorised. Evaluation specs never
+    carry augmentation; what it did: docs/results/README.md (Ablations, `augment_*`).
     """
 
     probability: float = 0.0  # share of training episodes that get an augmented pattern
@@ -131,8 +131,8 @@ class ResidualConfig:
     baseline's action (kp * error - kd * velocity over the torque limit, clipped) and a in
     [-1, 1] the actor's output. The policy learns a correction to a controller that already
     tracks, and away from its training data it degrades toward PD instead of toward
-    whatever an MLP extrapolates (measured: the plain policy's Stage 2 ankle errors sit on
-    three patterns where PD holds ~1 deg). The env itself always takes total commands;
+    whatever an MLP extrapolates (the plain policy's worst Stage 2 ankle errors sit on
+    patterns PD tracks well: docs/results/README.md). The env itself always takes total commands;
     training wraps it (`ResidualPDWrapper`) and the exported policy carries the prior in its
     manifest, so `exojax.policy` returns the total command.
     """

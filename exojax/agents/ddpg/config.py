@@ -22,8 +22,8 @@ class Config:
     """
 
     # Networks. Paper: 3 hidden ReLU layers, widths unstated. On a CPU the gradient updates set
-    # the pace and their cost grows ~quadratically with width: 3 x 256 ran 41-67 updates/s vs
-    # 3 x 64 280-550 (batch 256, exojax/bench/agent.py). 128 is the middle ground, ample for a
+    # the pace and their cost grows ~quadratically with width (updates/s per width:
+    # docs/benchmarks.md, `exojax bench agent`). 128 is the middle ground, ample for a
     # ~30-number observation and 3-6 actions; use (256, 256, 256) on a GPU.
     actor_hidden: tuple[int, ...] = (128, 128, 128)
     critic_hidden: tuple[int, ...] = (128, 128, 128)
@@ -47,7 +47,7 @@ class Config:
     obs_clip: float = 10.0  # clip of the normalised observation (only when normalising)
     # Data collection / replay. Paper: one env, one update per step (UTD 1), 2 M steps.
     # Default: 16 envs x 4 updates per iteration = UTD 1/4: on a CPU the updates set the
-    # pace (measurements.md), so a UTD below 1 buys env throughput at a modest sample cost.
+    # pace (docs/benchmarks.md), so a UTD below 1 buys env throughput at a modest sample cost.
     num_envs: int = 16
     updates_per_iteration: int = 4
     batch_size: int = 256
