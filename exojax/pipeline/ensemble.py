@@ -12,10 +12,9 @@ evaluable folder: `config.toml` (that widest member's, with a header naming the 
 unchanged under `policy/member_<i>/`), so `exojax evaluate DIR [--engine mujoco]` and
 `exojax.policy.load(DIR/policy)` work as for a trained run.
 
-Why: DDPG's errors on patterns outside its training set differ from seed to seed (which
-unseen pattern a seed fails on changes: docs/results/README.md, Ensembles), so the mean
-command of a few seeds is steadier than any single one. A sweep over seeds already trains
-the members as one program.
+Why: DDPG's errors on patterns outside its training set differ from seed to seed, so the
+mean command of a few seeds is steadier than any single one (docs/results/README.md,
+Ensembles). A sweep over seeds already trains the members as one program.
 
 No jax import (the numpy loader checks the members).
 """

@@ -131,10 +131,10 @@ class ResidualConfig:
     baseline's action (kp * error - kd * velocity over the torque limit, clipped) and a in
     [-1, 1] the actor's output. The policy learns a correction to a controller that already
     tracks, and away from its training data it degrades toward PD instead of toward
-    whatever an MLP extrapolates (the plain policy's worst Stage 2 ankle errors sit on
-    patterns PD tracks well: docs/results/README.md). The env itself always takes total commands;
-    training wraps it (`ResidualPDWrapper`) and the exported policy carries the prior in its
-    manifest, so `exojax.policy` returns the total command.
+    whatever an MLP extrapolates (docs/results/README.md, Ablations: `residual_pd`). The
+    env itself always takes total commands; training wraps it (`ResidualPDWrapper`) and the
+    exported policy carries the prior in its manifest, so `exojax.policy` returns the total
+    command.
     """
 
     enabled: bool = False
