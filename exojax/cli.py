@@ -1,4 +1,4 @@
-"""The `exojax` command line: one subcommand per module, imported only when used.
+"""The `exojax` command line: one subcommand per module; only the one that runs imports jax.
 
 Each subcommand module exposes `HELP` (one line), `add_arguments(parser)` and
 `run(args) -> int`. Modules keep jax imports inside `run`, so `exojax --help` is fast.
