@@ -28,17 +28,14 @@ from typing import TYPE_CHECKING, Any, Literal, Sequence
 
 from exojax import __version__
 from exojax.config import ConfigError, apply_overrides, dump_toml, from_dict, load_toml, to_dict
+from exojax.eval.protocol import REPETITIONS, SCALES, STAGES
+from exojax.gait import JOINTS
 
 if TYPE_CHECKING:  # pragma: no cover
     from exojax.sim.env import ExoGaitEnv
     from exojax.sim.env_config import EnvConfig
 
 CONFIG_VERSION = 1
-# Stage 1 / 2 desired scales of the paper (0.5, 0.6, ..., 1.2); kept in step with
-# exojax.eval.protocol.SCALES (not imported: that module pulls in the gait package).
-PAPER_SCALES: tuple[float, ...] = tuple(round(0.5 + 0.1 * i, 1) for i in range(8))
-# The protocol's stages, as exojax.eval.protocol.STAGES (not imported, for the same reason).
-STAGES: tuple[int | str, ...] = (1, 2, "val")
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+-]*$")
 
 
@@ -63,9 +60,9 @@ class TrainConfig:
     # Progress display: a tqdm bar on a terminal, periodic lines otherwise ("auto").
     progress: Literal["auto", "bar", "lines", "none"] = "auto"
     # Which actor the exported policy is: the online actor, or the target actor (the
-    # Polyak average of the online one over the last ~1 / tau actor updates). Measured on
-    # default.toml's run (3 checkpoints, Stage 1 / 2): the target actor tracked better on
-    # hip and knee at every checkpoint, e.g. Stage 1 hip 0.54 vs 0.72 deg at the end.
+    # Polyak average of the online one over the last ~1 / tau actor updates, so it is less
+    # tied to the last updates' noise). The comparison: docs/results/README.md (Ablations,
+    # `online_actor`); experiments/checkpoint_eval.py measures both actors per checkpoint.
     export_actor: Literal["online", "target"] = "online"
     # Also write every metrics.csv row as TensorBoard scalars in RUN/tensorboard/ (needs the
     # optional tensorboardX: pip install 'exojax[tensorboard]'); metrics.csv stays the record.
@@ -111,8 +108,8 @@ class EvalConfig:
     """The evaluation protocol of `exojax evaluate` (paper: 8 scales x 10 repetitions per pattern)."""
 
     seed: int = 0  # seeds the protocol's random baseline / user draws (same on every run)
-    repetitions: int = 10
-    scales: tuple[float, ...] = PAPER_SCALES
+    repetitions: int = REPETITIONS
+    scales: tuple[float, ...] = SCALES
     # Stages of `exojax train --evaluate`: 1, 2 and "val" (the validation set, Stage 2's protocol).
     stages: tuple[int | str, ...] = (1, 2)
     unseen_set: str = "unseen"  # Stage 2 patterns: a set name under datasets/ or a folder
@@ -272,7 +269,7 @@ def make_env(env_cfg: "EnvConfig") -> "ExoGaitEnv":
 def action_names(env_cfg: "EnvConfig") -> list[str]:
     """Names of the policy's actions, in action order: exo_<joint>_<side> (affected side first); on the
     impedance drive with a suffix per driver input: all `.offset` then all `.torque` entries."""
-    names = [f"exo_{j}_{s}" for s in env_cfg.actuated_sides for j in ("hip", "knee", "ankle")]
+    names = [f"exo_{j}_{s}" for s in env_cfg.actuated_sides for j in JOINTS]
     if env_cfg.drive == "torque":
         return names
     kinds = env_cfg.driver.action.split("+")
@@ -296,7 +293,7 @@ def action_scales(env_cfg: "EnvConfig") -> tuple[list[float], str]:
 
 def tracked_joints(env_cfg: "EnvConfig") -> list[str]:
     """Names of the tracked joints in the env's metrics: hip, knee, ankle (+ `<joint>_other`)."""
-    names = ["hip", "knee", "ankle"]
+    names = list(JOINTS)
     if env_cfg.actuated == "both":
-        names += [f"{j}_other" for j in ("hip", "knee", "ankle")]
+        names += [f"{j}_other" for j in JOINTS]
     return names

@@ -204,7 +204,8 @@ def test_xml_is_self_contained(tmp_path, default):
     path = tmp_path / "model.xml"
     path.write_text(default.xml)
     m = mujoco.MjModel.from_xml_path(str(path))
-    assert (m.nq, m.nv, m.nu, m.na) == (default.mj_model.nq, default.mj_model.nv, default.mj_model.nu, default.mj_model.na)
+    d = default.mj_model
+    assert (m.nq, m.nv, m.nu, m.na) == (d.nq, d.nv, d.nu, d.na)
     np.testing.assert_allclose(m.body_mass, default.mj_model.body_mass, rtol=1e-5)
     np.testing.assert_allclose(m.body_gravcomp, default.mj_model.body_gravcomp, rtol=1e-5)
     np.testing.assert_allclose(m.actuator_lengthrange, default.mj_model.actuator_lengthrange, atol=1e-6)
@@ -237,6 +238,22 @@ def test_cli_writes_and_describes(tmp_path, capsys):
     assert "thigh_r" in text and "knee_r" in text and "exo_knee_r" in text and "-5.0" in text
     m = mujoco.MjModel.from_xml_path(str(out))
     assert m.nu == 12 and m.nq == 6
+
+
+def test_cli_draws_the_model(tmp_path, capsys):
+    from exojax.cli import main
+
+    out = tmp_path / "standing.png"
+    assert main(["model", "--figure", str(out)]) == 0
+    assert f"wrote {out} (" in capsys.readouterr().out
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 10_000
+
+
+def test_cli_with_nothing_to_do_names_the_options(capsys):
+    from exojax.cli import main
+
+    assert main(["model"]) == 2
+    assert "--figure OUT.png" in capsys.readouterr().err
 
 
 def test_mjx_matches_native_mujoco(default):

@@ -259,7 +259,6 @@ def test_export_numpy_policy_matches_jax(full_run: Path, root: Path, capsys):
 
 
 def test_export_engine_mujoco_runs_sim_to_sim_check(full_run: Path, capsys):
-    pytest.importorskip("exojax.eval.run", reason="exojax.eval.run.evaluate_run is absent")
     assert cli.main(["export", str(full_run), "--engine", "mujoco"]) == 0
     out = capsys.readouterr().out
     assert "policy unchanged" in out and "evaluated" in out and "stage 1" in out
@@ -392,6 +391,7 @@ def test_render_cli_writes_a_strip_and_refuses_to_overwrite(full_run: Path, tmp_
     assert cli.main([*args, "--force"]) == 0
     cap = capsys.readouterr()
     assert "render: " in cap.err and ("mujoco.Renderer (MUJOCO_GL=" in cap.err or "stick figure" in cap.err)
-    assert f"wrote {out} (5 frames): Stage 1 episode 1 (very_slow_mean x1" in cap.out and "MAE hip / knee / ankle" in cap.out
+    assert f"wrote {out} (5 frames): Stage 1 episode 1 (very_slow_mean x1" in cap.out
+    assert "MAE hip / knee / ankle" in cap.out
     with Image.open(out) as im:
         assert im.size[0] == round(2.2 * 5 * 110)  # five panels

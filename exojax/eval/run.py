@@ -44,6 +44,7 @@ from typing import Any, TextIO
 
 import numpy as np
 
+from exojax.config import ConfigError
 from exojax.eval import tables
 from exojax.eval.protocol import REPETITIONS, SCALES, build_protocol, check_stage, stage_patterns, stage_prefix
 
@@ -100,12 +101,12 @@ def stage_pattern_set(stage, desired, unseen, override=None, timing: str = "assi
 
     stage = check_stage(stage)
     if timing not in TIMINGS:
-        raise ValueError(f"timing {timing!r}: must be one of {', '.join(TIMINGS)}")
+        raise ConfigError(f"timing {timing!r}: must be one of {', '.join(TIMINGS)}")
     if stage in (2, "val"):
         source = override if override is not None and stage == 2 else unseen
         if timing == "own":
             if source is None or len(source) == 0:
-                raise ValueError(f"stage {stage} needs a non-empty pattern set")
+                raise ConfigError(f"stage {stage} needs a non-empty pattern set")
             return PatternSet(tuple(source), source.folder, source.set)
         return stage_patterns(stage, desired, source)
     if override is None:
@@ -318,19 +319,19 @@ def evaluate(env_config, out_dir: str | Path, *, stages=(1, 2), controller: str 
 
     log = stream if stream is not None else sys.stderr
     if engine not in ENGINES:
-        raise ValueError(f"engine {engine!r}: must be one of {', '.join(ENGINES)}")
+        raise ConfigError(f"engine {engine!r}: must be one of {', '.join(ENGINES)}")
     if controller not in C.NAMES:
-        raise ValueError(f"controller {controller!r}: must be one of {', '.join(C.NAMES)}")
+        raise ConfigError(f"controller {controller!r}: must be one of {', '.join(C.NAMES)}")
     stages = tuple(check_stage(s) for s in stages)
     if not stages or len(set(stages)) != len(stages):
-        raise ValueError(f"stages {stages}: must be distinct entries of 1, 2, 'val'")
+        raise ConfigError(f"stages {stages}: must be distinct entries of 1, 2, 'val'")
     if patterns is not None and "val" in stages:
-        raise ValueError("--patterns replaces the desired set in stage 1 and the unseen set in stage 2; the "
+        raise ConfigError("--patterns replaces the desired set in stage 1 and the unseen set in stage 2; the "
                          f"validation stage always runs the configured validation set ({validation_set}): "
                          "evaluate it without --patterns")
     timing = default_timing(patterns, unseen_set) if timing is None else timing
     if timing not in TIMINGS:
-        raise ValueError(f"timing {timing!r}: must be one of {', '.join(TIMINGS)}")
+        raise ConfigError(f"timing {timing!r}: must be one of {', '.join(TIMINGS)}")
     # Load every pattern set first: a malformed folder stops before any compile.
     override = gait.load_set(patterns) if patterns is not None else None
     desired = gait.load_set(env_config.desired_set)

@@ -12,10 +12,9 @@ evaluable folder: `config.toml` (that widest member's, with a header naming the 
 unchanged under `policy/member_<i>/`), so `exojax evaluate DIR [--engine mujoco]` and
 `exojax.policy.load(DIR/policy)` work as for a trained run.
 
-Why: DDPG's errors on patterns outside its training set differ from seed to seed
-(measured on `default`: the unseen pattern with an ankle MAE > 1.5 deg is AB09 for one seed
-and not another), so the mean command of a few seeds is steadier than any single one. A
-sweep over seeds already trains the members as one program.
+Why: DDPG's errors on patterns outside its training set differ from seed to seed, so the
+mean command of a few seeds is steadier than any single one (docs/results/README.md,
+Ensembles). A sweep over seeds already trains the members as one program.
 
 No jax import (the numpy loader checks the members).
 """
@@ -30,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from exojax import policy as np_policy
+from exojax.config import ConfigError
 from exojax.pipeline import runs
 
 HELP = "combine trained runs (or a sweep's members) into one policy: the mean of their actions"
@@ -63,9 +63,9 @@ def member_runs(sources: list[Path]) -> list[Path]:
     resolved = [p.resolve() for p in out]
     dupes = sorted({str(p) for p in resolved if resolved.count(p) > 1})
     if dupes:
-        raise ValueError(f"ensemble member given twice: {', '.join(dupes)}")
+        raise ConfigError(f"ensemble member given twice: {', '.join(dupes)}")
     if len(out) < 2:
-        raise ValueError(f"an ensemble needs at least 2 member runs, got {len(out)}")
+        raise ConfigError(f"an ensemble needs at least 2 member runs, got {len(out)}")
     return out
 
 
@@ -81,18 +81,18 @@ def build(members: list[Path], folder: Path) -> dict[str, Any]:
         diff = [d for d in runs.config_diff(cfgs[0], cfg) if d.startswith(SHARED_PREFIXES)
                 and not d.startswith(OBSERVATION_PREFIX)]
         if diff:
-            raise ValueError(f"{m / runs.CONFIG}: env / eval settings differ from {members[0] / runs.CONFIG} "
-                             f"({'; '.join(diff[:4])}): members of an ensemble must share them")
+            raise ConfigError(f"{m / runs.CONFIG}: env / eval settings differ from {members[0] / runs.CONFIG} "
+                              f"({'; '.join(diff[:4])}): members of an ensemble must share them")
     pols = []
     for m in members:
         pol = np_policy.load(m / runs.POLICY)
         if isinstance(pol, np_policy.Ensemble):
-            raise ValueError(f"{m / runs.POLICY} is itself an ensemble: give its member runs instead")
+            raise ConfigError(f"{m / runs.POLICY} is itself an ensemble: give its member runs instead")
         pols.append(pol)
     try:  # the members must combine (nested layouts, same actions): checked before anything is written
         combined = np_policy.Ensemble({}, pols)
     except ValueError as err:
-        raise ValueError(f"ensemble of {', '.join(map(str, members))}: {err}") from None
+        raise ConfigError(f"ensemble of {', '.join(map(str, members))}: {err}") from None
     wide = combined.widest
     names = [f"member_{i}" for i in range(len(members))]
     manifest = {
@@ -115,7 +115,8 @@ def build(members: list[Path], folder: Path) -> dict[str, Any]:
     seeds = ", ".join(str(c.seed) for c in cfgs)
     shared = "env and eval are every member's" if "observation_member" not in manifest else \
         "env and eval are every member's but env.obs, where this member observes the most"
-    head = (f"# exojax ensemble of {len(members)} runs (seeds {seeds}), the mean of their actions; see policy/manifest.json.\n"
+    head = (f"# exojax ensemble of {len(members)} runs (seeds {seeds}), the mean of their actions; "
+            "see policy/manifest.json.\n"
             f"# Below: member {wide}'s resolved config ({members[wide] / runs.CONFIG}); {shared}.\n")
     (folder / runs.CONFIG).write_text(head + (members[wide] / runs.CONFIG).read_text())
     return manifest
@@ -136,7 +137,7 @@ def write_safely(sources: list[Path], out: Path, *, force: bool = False) -> str:
     """
     members = member_runs(sources)
     if out.resolve() in {m.resolve() for m in members}:
-        raise ValueError(f"--out {out} is one of the ensemble's member runs")
+        raise ConfigError(f"--out {out} is one of the ensemble's member runs")
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=".ensemble-", dir=out.parent))
     try:

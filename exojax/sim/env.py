@@ -28,6 +28,7 @@ from flax import struct
 from mujoco import mjx
 
 from exojax import gait
+from exojax.config import ConfigError
 from exojax.gait.table import lookup_acceleration
 from exojax.sim import driver
 from exojax.sim.env_config import EnvConfig
@@ -82,15 +83,15 @@ class ExoGaitEnv(Env):
                 extra = gait.load_set(config.extra_desired_set)
                 clash = sorted(set(desired.names) & set(extra.names))
                 if clash:
-                    raise ValueError(f"env.extra_desired_set {config.extra_desired_set!r} repeats pattern names of "
-                                     f"env.desired_set {config.desired_set!r}: {clash[:5]}")
+                    raise ConfigError(f"env.extra_desired_set {config.extra_desired_set!r} repeats pattern names of "
+                                      f"env.desired_set {config.desired_set!r}: {clash[:5]}")
                 self.n_extra_desired = len(extra)
                 desired = gait.PatternSet(desired.patterns + extra.patterns, desired.folder, desired.set)
         # else: an explicit set (evaluation): exactly these patterns, drawn uniformly
         self.desired_set = desired
         self.baseline_set = baseline if baseline is not None else gait.load_set(config.baseline_set)
         if len(self.desired_set) == 0 or len(self.baseline_set) == 0:
-            raise ValueError(f"empty pattern set: desired {config.desired_set!r} or baseline {config.baseline_set!r}")
+            raise ConfigError(f"empty pattern set: desired {config.desired_set!r} or baseline {config.baseline_set!r}")
         self.desired = gait.GaitTable.from_set(self.desired_set)
         self.baseline = gait.GaitTable.from_set(self.baseline_set)
         m = self.model
@@ -106,7 +107,8 @@ class ExoGaitEnv(Env):
         # Control steps per episode, per desired pattern.
         self.episode_lengths = np.rint(np.asarray(self.desired_set.stride_time_s) / self.control_dt).astype(np.int32)
         if (self.episode_lengths < 2).any():
-            raise ValueError(f"stride times {self.desired_set.stride_time_s} are too short for control_dt {self.control_dt}")
+            raise ConfigError(f"stride times {self.desired_set.stride_time_s} are too short for control_dt "
+                              f"{self.control_dt}")
 
         m = self.model
         aff, oth = config.affected_side, config.other_side
@@ -120,12 +122,12 @@ class ExoGaitEnv(Env):
         # joint torque = gear x actuator force; ctrlrange caps the force at model limit / gear
         self._exo_gear = float(config.model.exo_gear)
         if config.torque_limit > config.model.exo_torque_limit:
-            raise ValueError(
+            raise ConfigError(
                 f"env.torque_limit = {config.torque_limit} N m exceeds the model's exo actuator limit "
                 f"model.exo_torque_limit = {config.model.exo_torque_limit} N m (it would be clipped silently)")
         user_cap = min(config.model.user_torque_limit)
         if config.user.torque_limit_range[1] > user_cap:
-            raise ValueError(
+            raise ConfigError(
                 f"user.torque_limit_range = {config.user.torque_limit_range}: the upper end exceeds the model's "
                 f"user actuator limit model.user_torque_limit = {config.model.user_torque_limit} N m "
                 f"(raise that too, or the user's torque is clipped silently)")
@@ -185,7 +187,10 @@ class ExoGaitEnv(Env):
         """Draw an episode: desired pattern and scale, baseline and scale, user strength."""
         c = self.config
         k = jax.random.split(rng, 7)
-        u = lambda key, lohi: jax.random.uniform(key, (), minval=lohi[0], maxval=lohi[1])
+
+        def u(key: jax.Array, lohi: tuple[float, float]) -> jax.Array:
+            return jax.random.uniform(key, (), minval=lohi[0], maxval=lohi[1])
+
         n_main = len(self.desired_set) - self.n_extra_desired
         desired_index = jax.random.randint(k[0], (), 0, n_main)
         if self.n_extra_desired:  # own key stream: without extras the draws stay as they were
@@ -486,7 +491,8 @@ class ExoGaitEnv(Env):
         qdd_goal = self._tracked_goal_acceleration(spec, phase)
         a_ref = qdd_goal + self._ct_kp * (q_goal - q) + self._ct_kd * (v_goal - v)
         known = ctrl.at[self._exo_act].set(0.0) if c.driver.feedback == "oracle" else jnp.zeros_like(ctrl)
-        tau = driver.computed_torque(self.mjx_model, d.replace(ctrl=known), self._v_tracked, a_ref, CT_PROBE_NM) + tau_ff
+        tau = driver.computed_torque(self.mjx_model, d.replace(ctrl=known), self._v_tracked, a_ref,
+                                     CT_PROBE_NM) + tau_ff
         tau = jnp.where(jnp.isfinite(tau), tau, 0.0)
         if c.driver.damping == "explicit":
             tau = jnp.clip(tau, -c.torque_limit, c.torque_limit)
