@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from exojax.config import ConfigError
 from exojax.gait import SPEED_CLASSES, PatternSet
 
 SCALES = tuple(round(0.5 + 0.1 * i, 1) for i in range(8))
@@ -35,7 +36,7 @@ def check_stage(stage: object) -> Stage:
     if isinstance(stage, str) and stage in ("1", "2"):
         stage = int(stage)
     if isinstance(stage, bool) or stage not in STAGES:
-        raise ValueError(f"stage {stage!r}: must be 1, 2 or 'val'")
+        raise ConfigError(f"stage {stage!r}: must be 1, 2 or 'val'")
     return stage  # type: ignore[return-value]
 
 
@@ -54,7 +55,7 @@ def parse_stages(text: str, *, option: str = "--stages") -> tuple[Stage, ...]:
     except ValueError:
         stages = ()
     if not stages or len(set(stages)) != len(stages):
-        raise ValueError(f"{option} {text!r}: expected a comma-separated list of distinct stages 1, 2, val "
+        raise ConfigError(f"{option} {text!r}: expected a comma-separated list of distinct stages 1, 2, val "
                          "(or all = 1,2)")
     return stages
 
@@ -92,13 +93,13 @@ def stage_patterns(stage: Stage, desired: PatternSet, unseen: PatternSet | None 
     by_class = {p.speed_class: p for p in desired if p.statistic == "mean"}
     order = [c for c in SPEED_CLASSES if c in by_class] + sorted(set(by_class) - set(SPEED_CLASSES))
     if not order:
-        raise ValueError(f"{desired.folder}: no pattern with statistic 'mean' to evaluate")
+        raise ConfigError(f"{desired.folder}: no pattern with statistic 'mean' to evaluate")
     if stage == 1:
         return PatternSet(tuple(by_class[c] for c in order), desired.folder, desired.set)
     if stage in (2, "val"):
         if unseen is None or len(unseen) == 0:
             what = "stage 2 needs a non-empty unseen" if stage == 2 else "stage val needs a non-empty validation"
-            raise ValueError(f"{what} pattern set")
+            raise ConfigError(f"{what} pattern set")
         classes = sorted(order, key=lambda c: -by_class[c].stride_time_s)  # slowest first
         ranked = sorted(range(len(unseen)), key=lambda i: (-unseen[i].stride_time_s, unseen[i].name))
         groups = np.array_split(np.asarray(ranked), len(classes))
