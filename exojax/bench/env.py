@@ -34,13 +34,12 @@ def measure_env(batch: int, nsteps: int, repeats: int = 2, drive: str = "torque"
                 update_dt: float = 0.005) -> dict:
     """Env control steps/s (random actions, auto-reset on) for `batch` envs, compile apart."""
     import jax
-    import jax.numpy as jnp
     import numpy as np
 
     from exojax.sim.env import ExoGaitEnv
     from exojax.sim.env_config import EnvConfig, UserConfig
     from exojax.sim.model import ModelConfig
-    from exojax.sim.wrappers import AutoResetWrapper
+    from exojax.agents.wrappers import AutoResetWrapper
 
     cfg = EnvConfig(drive=drive, model=ModelConfig(physics_dt=physics_dt), user=UserConfig(update_dt=update_dt))
     env = AutoResetWrapper(ExoGaitEnv(cfg))

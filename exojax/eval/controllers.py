@@ -35,6 +35,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from exojax import policy as np_policy
+from exojax.config import ConfigError
 from exojax.eval.desired import desired_state
 from exojax.sim import driver, env_config
 from exojax.sim.observation import feature_indices
@@ -122,7 +123,8 @@ def computed_torque(env, wn=CT_WN, zeta=CT_ZETA, *, lookahead: float = CT_LOOKAH
     v_idx = jnp.asarray(np.concatenate([env.model.qvel_joint[s] for s in sides]))
     dt = float(env.dt)
     wn_a = _per_action(env, wn)
-    params = {"kp": wn_a**2, "kd": 2.0 * _per_action(env, zeta) * wn_a, "lookahead": jnp.asarray(lookahead, jnp.float32)}
+    params = {"kp": wn_a**2, "kd": 2.0 * _per_action(env, zeta) * wn_a,
+              "lookahead": jnp.asarray(lookahead, jnp.float32)}
 
     def fn(params, obs, state):
         d = state.pipeline_state
@@ -197,11 +199,11 @@ def policy_fn(params: dict, obs: jax.Array, state: Any) -> jax.Array:
 
 def _check_policy(env, pol: np_policy.Policy | np_policy.Ensemble, where: str) -> None:
     if pol.obs_size != env.observation_size or pol.action_size != env.action_size:
-        raise ValueError(f"{where}: policy maps {pol.obs_size} -> {pol.action_size}, the env has "
-                         f"{env.observation_size} observations and {env.action_size} actions")
+        raise ConfigError(f"{where}: policy maps {pol.obs_size} -> {pol.action_size}, the env has "
+                          f"{env.observation_size} observations and {env.action_size} actions")
     layout = pol.observation_layout
     if layout is not None and [e["name"] for e in layout] != [e["name"] for e in env.observation_layout]:
-        raise ValueError(f"{where}/manifest.json: observation_layout differs from the env's layout")
+        raise ConfigError(f"{where}/manifest.json: observation_layout differs from the env's layout")
 
 
 def policy(env, folder: str | Path) -> Controller:
@@ -222,7 +224,7 @@ def env_config_for(name: str, config: env_config.EnvConfig) -> env_config.EnvCon
     """The env a controller is evaluated on: the run's, except zero (torque drive, the user alone)
     and the physics-rate baselines (the impedance driver's feedback set to the controller)."""
     if name not in NAMES:
-        raise ValueError(f"controller {name!r}: must be one of {', '.join(NAMES)}")
+        raise ConfigError(f"controller {name!r}: must be one of {', '.join(NAMES)}")
     if name == "zero":
         return dataclasses.replace(config, drive="torque")
     if name == "oracle" or (name in ("pd", "computed-torque") and config.drive == "impedance"):
@@ -239,12 +241,12 @@ def make(name: str, env, *, policy_dir: str | Path | None = None) -> Controller:
     if name in ("pd", "computed-torque", "oracle") and env.config.drive == "impedance":
         feedback = env.config.driver.feedback
         if feedback != name:
-            raise ValueError(f"controller {name!r} on the impedance drive needs env.driver.feedback = "
-                             f"{name!r}, the env has {feedback!r} (use env_config_for)")
+            raise ConfigError(f"controller {name!r} on the impedance drive needs env.driver.feedback = "
+                              f"{name!r}, the env has {feedback!r} (use env_config_for)")
         n = env.action_size
         return Controller(name, lambda params, obs, state: jnp.zeros((n,), obs.dtype), {})
     if name == "oracle":
-        raise ValueError("controller 'oracle' runs on the impedance drive only (build its env with env_config_for)")
+        raise ConfigError("controller 'oracle' runs on the impedance drive only (build its env with env_config_for)")
     if name == "zero":
         return zero(env)
     if name == "pd":
@@ -253,6 +255,6 @@ def make(name: str, env, *, policy_dir: str | Path | None = None) -> Controller:
         return computed_torque(env)
     if name == "policy":
         if policy_dir is None:
-            raise ValueError("controller 'policy' needs a policy folder (DIR/policy)")
+            raise ConfigError("controller 'policy' needs a policy folder (DIR/policy)")
         return policy(env, policy_dir)
-    raise ValueError(f"controller {name!r}: must be one of {', '.join(NAMES)}")
+    raise ConfigError(f"controller {name!r}: must be one of {', '.join(NAMES)}")

@@ -36,6 +36,8 @@ from typing import Any, TextIO
 
 import numpy as np
 
+from exojax.config import ConfigError
+
 HELP = "draw one tracked gait cycle of a run (desired pose as a ghost) as mp4, gif or a PNG strip"
 KINDS = (".mp4", ".gif", ".png")
 RENDERERS = ("auto", "mujoco", "stick")
@@ -68,7 +70,7 @@ def output_kind(out: Path) -> str:
     """`.mp4`, `.gif` or `.png` from the suffix of `out` (ValueError otherwise)."""
     kind = out.suffix.lower()
     if kind not in KINDS:
-        raise ValueError(f"--out {out}: the suffix must be one of {', '.join(KINDS)} (video, animation, image strip)")
+        raise ConfigError(f"--out {out}: the suffix must be one of {', '.join(KINDS)} (video, animation, image strip)")
     return kind
 
 
@@ -84,12 +86,12 @@ def check_writer(out: Path) -> str:
 
     if kind == ".mp4":
         if not animation.FFMpegWriter.isAvailable():
-            raise ValueError(f"--out {out}: an .mp4 needs ffmpeg, which was not found (matplotlib runs "
+            raise ConfigError(f"--out {out}: an .mp4 needs ffmpeg, which was not found (matplotlib runs "
                              f"{matplotlib.rcParams['animation.ffmpeg_path']!r}): install ffmpeg (e.g. "
                              "apt-get install ffmpeg) or write a .gif or .png instead")
         return "ffmpeg (matplotlib FFMpegWriter)"
     if not animation.PillowWriter.isAvailable():
-        raise ValueError(f"--out {out}: a .gif needs Pillow, which is not installed: pip install pillow, or write "
+        raise ConfigError(f"--out {out}: a .gif needs Pillow, which is not installed: pip install pillow, or write "
                          "a .png instead")
     return "Pillow (matplotlib PillowWriter)"
 
@@ -151,11 +153,11 @@ def tracked_cycle(run_dir: str | Path, *, stage: int = 1, pattern: str | None = 
     log = stream if stream is not None else sys.stderr
     run_dir = Path(run_dir)
     if stage not in (1, 2):
-        raise ValueError(f"--stage {stage}: must be 1 or 2")
+        raise ConfigError(f"--stage {stage}: must be 1 or 2")
     if not 0.0 < scale <= 2.0:
-        raise ValueError(f"--scale {scale:g}: must be in (0, 2] (1 = the pattern as recorded)")
+        raise ConfigError(f"--scale {scale:g}: must be in (0, 2] (1 = the pattern as recorded)")
     if controller not in C.NAMES:
-        raise ValueError(f"--controller {controller!r}: must be one of {', '.join(C.NAMES)}")
+        raise ConfigError(f"--controller {controller!r}: must be one of {', '.join(C.NAMES)}")
     cfg = _load_run_config(run_dir)
     policy_dir = run_dir / "policy"
     if controller == "policy" and not (policy_dir / "manifest.json").is_file():
@@ -167,7 +169,7 @@ def tracked_cycle(run_dir: str | Path, *, stage: int = 1, pattern: str | None = 
     names = list(pats.names)
     pattern = names[0] if pattern is None else pattern
     if pattern not in names:
-        raise ValueError(f"--pattern {pattern!r} is not a Stage {stage} pattern; choose one of {', '.join(names)}")
+        raise ConfigError(f"--pattern {pattern!r} is not a Stage {stage} pattern; choose one of {', '.join(names)}")
     # A scale of the protocol: exactly evaluate's episode; any other: a one-scale protocol, same seed.
     match = [s for s in cfg.eval.scales if abs(s - scale) < 1e-9]
     scales, reps = (tuple(cfg.eval.scales), cfg.eval.repetitions) if match else ((scale,), 1)
@@ -370,7 +372,7 @@ def write(cycle: Cycle, out: Path, *, renderer: str = "auto", frames: int = 8, s
     if renderer in ("auto", "mujoco"):
         images, how = mujoco_frames(cycle, steps)
         if images is None and renderer == "mujoco":
-            raise ValueError(f"--renderer mujoco: no OpenGL context for mujoco.Renderer ({how}); install EGL or "
+            raise ConfigError(f"--renderer mujoco: no OpenGL context for mujoco.Renderer ({how}); install EGL or "
                              "OSMesa (e.g. apt-get install libegl1 or libosmesa6), or use --renderer stick")
     used = f"mujoco.Renderer ({how})" if images is not None else f"matplotlib stick figure (mujoco.Renderer: {how})"
     print(f"render: {used}; writer: {writer_name}", file=log, flush=True)
@@ -422,9 +424,9 @@ def render_run(run_dir: str | Path, out: str | Path, *, stage: int = 1, pattern:
     """
     out = Path(out)
     if renderer not in RENDERERS:
-        raise ValueError(f"--renderer {renderer!r}: must be one of {', '.join(RENDERERS)}")
+        raise ConfigError(f"--renderer {renderer!r}: must be one of {', '.join(RENDERERS)}")
     if not 1 <= frames <= 32:
-        raise ValueError(f"--frames {frames}: must be in 1..32")
+        raise ConfigError(f"--frames {frames}: must be in 1..32")
     check_writer(out)
     if out.is_dir():
         raise FileExistsError(f"--out {out} is a folder; give a file name ending in {', '.join(KINDS)}")

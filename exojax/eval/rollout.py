@@ -4,9 +4,10 @@ Every episode: `env.reset_to(spec, key)` then a `lax.scan` over the longest epis
 batch; each episode stops counting after its own end (time limit or failure) and its state
 is frozen there (no auto-reset), so the scan length only costs compute, never changes a
 number. Episodes run as `pmap` over the local devices of `vmap` over a batch (`Rollout`, built
-once and callable with any controller params); the protocol is cut into equal batches (the last one padded with repeats of its final episode, then
-dropped), so one program serves every batch. Episode i's reset noise comes from
-`fold_in(PRNGKey(seed), i)`: results do not depend on the batch size or device count.
+once and callable with any controller params); the protocol is cut into equal batches (the
+last one padded with repeats of its final episode, then dropped), so one program serves
+every batch. Episode i's reset noise comes from `fold_in(PRNGKey(seed), i)`: results do not
+depend on the batch size or device count.
 
 Per episode (all degrees / N m / J, joints in the env's tracked order):
 - `mae_<joint>_deg`: mean over the episode's steps of `metrics["abs_err_<joint>_deg"]`;
@@ -212,12 +213,12 @@ class Rollout:
         for start in range(0, n, batch):
             idx = np.arange(start, start + batch)
             idx = np.minimum(idx, n - 1)  # pad the last batch with repeats, dropped below
-            shard = lambda x: np.asarray(x)[idx].reshape((self.n_dev, self.per_dev) + np.shape(x)[1:])  # noqa: E731
+            shard = lambda x, idx=idx: np.asarray(x)[idx].reshape((self.n_dev, self.per_dev) + np.shape(x)[1:])  # noqa: E731
             p = jax.tree_util.tree_map(shard, params) if self.params_per_episode else params
             out = self._fn(p, jax.tree_util.tree_map(shard, self.specs), shard(self.keys))
             out = jax.tree_util.tree_map(lambda x: np.asarray(x).reshape((batch,) + x.shape[2:]), out)
             take = min(batch, n - start)
-            chunks.append(jax.tree_util.tree_map(lambda x: x[:take], out))
+            chunks.append(jax.tree_util.tree_map(lambda x, take=take: x[:take], out))
             if progress is not None:
                 progress(start + take, n)
         acc, ang, goal, exo, *qpos = jax.tree_util.tree_map(lambda *xs: np.concatenate(xs), *chunks)

@@ -22,6 +22,9 @@ from pathlib import Path
 
 import numpy as np
 
+from exojax.config import ConfigError
+from exojax.tabular import write_csv
+
 N_SAMPLES = 101  # 0..100 % of the gait cycle, 1 % steps; sample 100 is the next heel strike
 JOINTS = ("hip", "knee", "ankle")
 PATTERN_COLUMNS = ("percent", "hip_deg", "knee_deg", "ankle_deg")
@@ -53,7 +56,7 @@ _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+-]*$")
 _CLASS_RE = re.compile(r"^[a-z][a-z0-9_]*$")
 
 
-class PatternError(ValueError):
+class PatternError(ConfigError):
     """A pattern file or set index breaks the on-disk format (the message names file and line)."""
 
 
@@ -228,7 +231,8 @@ def read_pattern_csv(path: Path) -> np.ndarray:
                 raise PatternError(f"{path}, line {line}: empty row")
             if len(rec) != len(PATTERN_COLUMNS):
                 raise PatternError(f"{path}, line {line}: {len(rec)} fields, expected {len(PATTERN_COLUMNS)}")
-            values.append([_parse_float(c, f"{path}, line {line}, column {col}") for c, col in zip(rec, PATTERN_COLUMNS)])
+            values.append([_parse_float(c, f"{path}, line {line}, column {col}")
+                           for c, col in zip(rec, PATTERN_COLUMNS)])
     if len(values) != N_SAMPLES:
         raise PatternError(f"{path}: {len(values)} data rows, expected {N_SAMPLES} (0..100 % in 1 % steps)")
     arr = np.array(values, dtype=np.float64)
@@ -250,15 +254,12 @@ def write_set(folder: Path, patterns: Sequence[Pattern], decimals: int = 4) -> N
     if len(set(names)) != len(names):
         raise PatternError(f"{folder}: duplicate pattern names {sorted(n for n in names if names.count(n) > 1)}")
     for p in patterns:
-        with open(folder / f"{p.name}.csv", "w", newline="") as fh:
-            fh.write(",".join(PATTERN_COLUMNS) + "\n")
-            for k in range(N_SAMPLES):
-                fh.write(f"{k}," + ",".join(_fmt(v, decimals) for v in p.angles_deg[k]) + "\n")
-    with open(folder / "index.csv", "w", newline="") as fh:
-        w = csv.writer(fh, lineterminator="\n")
-        w.writerow(INDEX_COLUMNS)
-        for p in patterns:
-            w.writerow([p.name, f"{p.name}.csv", _fmt(p.stride_time_s, 4), p.speed_class, p.source, p.subject, p.statistic])
+        rows = [dict(zip(PATTERN_COLUMNS, [str(k), *(_fmt(v, decimals) for v in p.angles_deg[k])]))
+                for k in range(N_SAMPLES)]
+        write_csv(folder / f"{p.name}.csv", rows, PATTERN_COLUMNS, cell=str, lineterminator="\n")
+    index = [dict(zip(INDEX_COLUMNS, [p.name, f"{p.name}.csv", _fmt(p.stride_time_s, 4), p.speed_class, p.source,
+                                      p.subject, p.statistic])) for p in patterns]
+    write_csv(folder / "index.csv", index, INDEX_COLUMNS, cell=str, lineterminator="\n")
 
 
 def _fmt(v: float, decimals: int) -> str:

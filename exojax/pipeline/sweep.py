@@ -4,15 +4,15 @@ Members share every structural setting (network widths, num_envs, batch, env, ..
 its own seed and its own values of the scalars in `ddpg.SWEEPABLE` (carried as arrays in
 the train state, so the chunk is one `pmap(vmap(chunk))`). Member k is a full run folder
 `DIR/members/<k>/` (config.toml with its seed and values, metrics.csv, checkpoints/,
-policy/, tensorboard/ with train.tensorboard = true), so `exojax evaluate` / `export` work on it; the sweep then evaluates each member
-and writes `DIR/summary.csv` + `summary.md` (per grid point and joint: mean and SD across
-seeds of the MAE in degrees) and `DIR/members.csv` (one row per member). With `--ensemble`
-the members are also combined into `DIR/ensemble/` (`exojax ensemble`: the mean of their
-actions, measured steadier than any one seed out of distribution), evaluated on the same
-stages, and summarised as the sources `ensemble_stage<s>` / `ensemble_val` (grid values "all").
-With train.eval_every every member's actor runs the validation protocol between chunks (one
-compiled program, members in turn: `exojax.pipeline.validation`), and train.export = "best"
-exports each member's best.
+policy/, tensorboard/ with train.tensorboard = true), so `exojax evaluate` / `export` work on
+it; the sweep then evaluates each member and writes `DIR/summary.csv` + `summary.md` (per grid
+point and joint: mean and SD across seeds of the MAE in degrees) and `DIR/members.csv` (one row
+per member). With `--ensemble` the members are also combined into `DIR/ensemble/` (`exojax
+ensemble`: the mean of their actions, measured steadier than any one seed out of distribution),
+evaluated on the same stages, and summarised as the sources `ensemble_stage<s>` /
+`ensemble_val` (grid values "all"). With train.eval_every every member's actor runs the
+validation protocol between chunks (one compiled program, members in turn:
+`exojax.pipeline.validation`), and train.export = "best" exports each member's best.
 """
 
 from __future__ import annotations
@@ -24,6 +24,8 @@ import sys
 import time
 from pathlib import Path
 from typing import Any, Sequence
+
+from exojax.config import ConfigError
 
 HELP = "train seeds x a hyperparameter grid as one vmapped program; export, evaluate and summarise every member"
 SUMMARY_COLUMNS = ("source", "joint", "seeds", "mae_deg_mean", "mae_deg_sd")
@@ -63,9 +65,9 @@ def parse_seeds(text: str) -> list[int]:
             else:
                 seeds.append(int(part))
         except (TypeError, ValueError):
-            raise ValueError(f"--seeds {text!r}: expected e.g. 0-7, 0,3,5 or 4 (non-negative integers)") from None
+            raise ConfigError(f"--seeds {text!r}: expected e.g. 0-7, 0,3,5 or 4 (non-negative integers)") from None
     if not seeds or any(s < 0 or s >= 2**32 for s in seeds) or len(set(seeds)) != len(seeds):
-        raise ValueError(f"--seeds {text!r}: need distinct non-negative integers below 2^32")
+        raise ConfigError(f"--seeds {text!r}: need distinct non-negative integers below 2^32")
     return seeds
 
 
@@ -89,29 +91,29 @@ def parse_grid(items: Sequence[str], agent: Any) -> list[tuple[str, list[float]]
     seen: set[str] = set()
     for item in items:
         if "=" not in item:
-            raise ValueError(f"--grid {item!r}: expected KEY=V1,V2,... (e.g. agent.actor_lr=1e-3,3e-4)")
+            raise ConfigError(f"--grid {item!r}: expected KEY=V1,V2,... (e.g. agent.actor_lr=1e-3,3e-4)")
         key, raw = (s.strip() for s in item.split("=", 1))
         full = key if key.startswith("agent.") else f"agent.{key}"
         if full not in allowed:
             known = {f.name for f in dataclasses.fields(agent)}
             what = "is not sweepable: it changes the compiled program (run separate `exojax train` runs for it)" \
                 if full.split(".", 1)[1] in known or not key.startswith("agent.") else "is not an agent setting"
-            raise ValueError(f"--grid {key} {what}; sweepable: {', '.join(allowed)}")
+            raise ConfigError(f"--grid {key} {what}; sweepable: {', '.join(allowed)}")
         name = full.split(".", 1)[1]
         if name in seen:
-            raise ValueError(f"--grid {key} is given twice")
+            raise ConfigError(f"--grid {key} is given twice")
         seen.add(name)
         try:
             values = [float(v) for v in raw.split(",") if v.strip()]
         except ValueError:
-            raise ValueError(f"--grid {item!r}: values must be numbers separated by commas") from None
+            raise ConfigError(f"--grid {item!r}: values must be numbers separated by commas") from None
         if not values or len(set(values)) != len(values):
-            raise ValueError(f"--grid {item!r}: need one or more distinct values")
+            raise ConfigError(f"--grid {item!r}: need one or more distinct values")
         for v in values:
             try:
                 agent.replace(**{name: v})
             except ValueError as err:
-                raise ValueError(f"--grid {key}={v:g}: {err}") from None
+                raise ConfigError(f"--grid {key}={v:g}: {err}") from None
         out.append((name, values))
     return out
 
@@ -125,36 +127,6 @@ def members_of(seeds: Sequence[int], grid: Sequence[tuple[str, Sequence[float]]]
         for s in seeds:
             out.append({"member": len(out), "seed": int(s), "point": p, "hparams": dict(zip(names, values))})
     return out
-
-
-def eval_overall(result: Any, member_dir: Path, stage: int | str, folder: str = "policy") -> dict[str, float] | None:
-    """{joint: MAE deg} of a member's stage `stage` (1, 2, "val") overall table, or None.
-
-    Read from evaluate_run's result ({"stages": {1: {"overall": rows, ...}}}, rows with joint
-    and mae_deg_mean), else from the CSV it writes (`eval/<folder>/stage<s>_overall.csv`,
-    `val_overall.csv`; folder "policy" for MJX, "policy-mujoco" for native MuJoCo).
-    """
-    from exojax.eval.protocol import stage_prefix
-
-    rows = None
-    if isinstance(result, dict):
-        stages = result.get("stages") if isinstance(result.get("stages"), dict) else result
-        for key in (stage, str(stage), stage_prefix(stage)):
-            part = stages.get(key)
-            if isinstance(part, dict) and isinstance(part.get("overall"), list):
-                rows = part["overall"]
-                break
-    if rows is None:
-        path = member_dir / "eval" / folder / f"{stage_prefix(stage)}_overall.csv"
-        if not path.is_file():
-            return None
-        from exojax.pipeline.runs import read_csv
-
-        rows = read_csv(path)
-    try:
-        return {str(r["joint"]): float(r["mae_deg_mean"]) for r in rows}
-    except (KeyError, TypeError, ValueError):
-        return None
 
 
 def summarize(members: Sequence[dict[str, Any]], grid_names: Sequence[str]) -> list[dict[str, Any]]:
@@ -200,14 +172,18 @@ def summary_markdown(rows: Sequence[dict[str, Any]], grid_names: Sequence[str], 
                             f"{mean:.2f} ± {sd:.2f}")
         if r["joint"] not in joints:
             joints.append(r["joint"])
+    from exojax.tabular import markdown_table
+
     cols = [*grid_names, "source", "seeds", *joints]
-    fmt = lambda v: f"{v:g}" if isinstance(v, float) else str(v)  # noqa: E731
     lines = [f"# {title}", "", "MAE per joint in degrees: mean ± SD across seeds (source train = the last "
              "chunk's training episodes; stage1 / stage2 = the evaluation protocol, deterministic policy; "
-             "ensemble_stage<s> = all members' mean action, one policy).", "",
-             "| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
-    lines += ["| " + " | ".join(fmt(line.get(c, "-")) for c in cols) + " |" for line in table.values()]
+             "ensemble_stage<s> = all members' mean action, one policy).", ""]
+    lines += markdown_table(cols, ([_grid_cell(line.get(c, "-")) for c in cols] for line in table.values()))
     return "\n".join(lines) + "\n"
+
+
+def _grid_cell(v: Any) -> str:
+    return f"{v:g}" if isinstance(v, float) else str(v)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -226,7 +202,7 @@ def run(args: argparse.Namespace) -> int:
     stages = export_cli.parse_stages(args.stages)
     members = members_of(seeds, grid)
     if args.ensemble and len(members) < 2:
-        raise ValueError(f"--ensemble needs at least 2 members, the sweep has {len(members)}")
+        raise ConfigError(f"--ensemble needs at least 2 members, the sweep has {len(members)}")
     from exojax.pipeline.trainer import check_devices
 
     check_devices(cfg)
@@ -321,7 +297,7 @@ def _run_sweep(out: Path, cfg: Any, seeds: list[int], grid: list[tuple[str, list
                                  num_envs=cfg.agent.num_envs, updates_per_iteration=cfg.agent.updates_per_iteration,
                                  wall_s=dt, elapsed_s=train_s, compile_s=compile_s if k_chunk == 1 else None)
             if evaluated:  # member i's params, as a single run's (host copy: the next chunk donates the state)
-                params = ddpg.unreplicate(jax.tree.map(lambda x: x[:, i], state.params))
+                params = ddpg.unreplicate(jax.tree.map(lambda x, i=i: x[:, i], state.params))
                 row.update(vals[i].evaluate(params, iteration=done, env_steps=row["env_steps"]))
                 log(f"member {i}: " + vals[i].line(row), echo=prog.mode == "lines")
             histories[i].append(row)
@@ -344,7 +320,7 @@ def _run_sweep(out: Path, cfg: Any, seeds: list[int], grid: list[tuple[str, list
 
     step = done
     for i, (mc, d) in enumerate(zip(member_cfgs, dirs)):
-        mstate = jax.tree.map(lambda x: x[:, i], state)  # (devices, ...) layout of a single run
+        mstate = jax.tree.map(lambda x, i=i: x[:, i], state)  # (devices, ...) layout of a single run
         ddpg.save(d / runs.CHECKPOINTS, mstate, config=mc.agent, metrics=histories[i],
                   keep=cfg.train.keep_checkpoints, save_buffer=cfg.train.save_buffer,
                   **(vals[i].checkpoint_args() if vals is not None else {}))
@@ -361,19 +337,13 @@ def _run_sweep(out: Path, cfg: Any, seeds: list[int], grid: list[tuple[str, list
 
     results: list[dict[str, Any]] = []
     evaluate_run = load_evaluate_run() if evaluate else None
-    if evaluate and evaluate_run is None:
-        log("evaluation skipped (exojax.eval.run.evaluate_run not available): the summary has training MAE only")
     for i, (mem, d) in enumerate(zip(members, dirs)):
         last = histories[i][-1] if histories[i] else {}
         mae: dict[str, dict[str, float]] = {"train": {j: float(last.get(f"mae_{j}_deg", math.nan)) for j in joints}}
         if evaluate_run is not None:
             res = evaluate_run(d, stages=stages, controller="policy", engine="mjx")
             for s in stages:
-                ov = eval_overall(res, d, s)
-                if ov is None:
-                    log(f"member {i}: no stage {s} overall table found in evaluate_run's result or {d / 'eval'}")
-                else:
-                    mae[stage_prefix(s)] = ov
+                mae[stage_prefix(s)] = runs.eval_overall(res, d, s)
             log(f"evaluated member {i} (seed {mem['seed']}, {mem['hparams']})")
         results.append({**mem, "mae": mae, "final_return": last.get("episode_return", math.nan)})
 
@@ -405,6 +375,7 @@ def _ensemble_rows(out: Path, dirs: list[Path], stages: tuple[int | str, ...], e
     """Combine the members into out/ensemble, evaluate it; its summary rows (source ensemble_stage<s>)."""
     from exojax.eval.protocol import stage_prefix
     from exojax.pipeline import ensemble as ensemble_lib
+    from exojax.pipeline.runs import eval_overall
 
     folder = out / "ensemble"
     ensemble_lib.write_safely(dirs, folder)
@@ -415,9 +386,9 @@ def _ensemble_rows(out: Path, dirs: list[Path], stages: tuple[int | str, ...], e
     rows = []
     for s in stages:
         ov = eval_overall(res, folder, s)
-        for j, v in (ov or {}).items():
+        for j, v in ov.items():
             rows.append({**{k: "all" for k in names}, "source": f"ensemble_{stage_prefix(s)}", "joint": j,
                          "seeds": len(dirs),
                          "mae_deg_mean": v, "mae_deg_sd": math.nan})
-        log(f"evaluated the ensemble, stage {s}: " + ", ".join(f"{j} {v:.2f}" for j, v in (ov or {}).items()))
+        log(f"evaluated the ensemble, stage {s}: " + ", ".join(f"{j} {v:.2f}" for j, v in ov.items()))
     return rows

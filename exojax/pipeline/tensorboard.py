@@ -20,6 +20,8 @@ from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
+from exojax.config import ConfigError
+
 FOLDER = "tensorboard"
 STEP = "env_steps"  # the x axis: env steps summed over all envs
 PIN = "tensorboardX==2.6.5"
@@ -36,7 +38,7 @@ def require(enabled: bool, source: str | Path | None = None) -> None:
         import tensorboardX  # noqa: F401
     except ImportError:
         where = f" in {source}" if source is not None else ""
-        raise ValueError(f"train.tensorboard = true{where} needs the optional package tensorboardX, which is not "
+        raise ConfigError(f"train.tensorboard = true{where} needs the optional package tensorboardX, which is not "
                          f"installed: {INSTALL}; or set train.tensorboard = false") from None
 
 

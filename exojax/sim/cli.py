@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import argparse
-import dataclasses
 from pathlib import Path
 
-HELP = "write the human-exoskeleton MJCF (--xml OUT.xml) or describe it (--describe)"
+from exojax.config import ConfigError
+
+HELP = "write the human-exoskeleton MJCF (--xml OUT.xml), describe it (--describe) or draw it (--figure OUT.png)"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -19,10 +20,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--iterations", type=int, default=None, help="solver iterations")
     parser.add_argument("--ls-iterations", type=int, default=None, help="line-search iterations")
     parser.add_argument("--integrator", choices=["implicitfast", "Euler", "RK4"], default=None)
-    parser.add_argument("--config", type=Path, default=None, help="TOML file with a [model] table or bare ModelConfig keys")
+    parser.add_argument("--config", type=Path, default=None,
+                        help="TOML file with a [model] table or bare ModelConfig keys")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a ModelConfig field")
     parser.add_argument("--xml", type=Path, default=None, help="write the self-contained MJCF here")
     parser.add_argument("--describe", action="store_true", help="print bodies, joints and actuators")
+    parser.add_argument("--figure", type=Path, default=None, metavar="OUT.png",
+                        help="draw the model from the side after 1 s at zero controls (docs/model_standing.png)")
 
 
 def config_from_args(args: argparse.Namespace):
@@ -68,7 +72,8 @@ def describe(model) -> str:
     for b in range(1, m.nbody):
         com = m.body_ipos[b]
         lines.append(f"  {name(mujoco.mjtObj.mjOBJ_BODY, b):10s} mass {m.body_mass[b]:8.4f} kg  "
-                     f"COM ({com[0]:+.4f} {com[1]:+.4f} {com[2]:+.4f}) m  principal I ({m.body_inertia[b][0]:.4f} {m.body_inertia[b][1]:.4f} {m.body_inertia[b][2]:.4f}) kg m^2")
+                     f"COM ({com[0]:+.4f} {com[1]:+.4f} {com[2]:+.4f}) m  principal I "
+                     f"({m.body_inertia[b][0]:.4f} {m.body_inertia[b][1]:.4f} {m.body_inertia[b][2]:.4f}) kg m^2")
     lines.append("\njoints:")
     for j in range(m.njnt):
         kind = "slide" if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_SLIDE else "hinge"
@@ -90,21 +95,21 @@ def describe(model) -> str:
             tgt = name(mujoco.mjtObj.mjOBJ_JOINT, target)
             lo, hi = m.actuator_ctrlrange[a]
             flo, fhi = m.actuator_forcerange[a]
-            lines.append(f"  {name(mujoco.mjtObj.mjOBJ_ACTUATOR, a):14s} motor on {tgt}: gear {m.actuator_gear[a, 0]:g}, "
-                         f"ctrl {lo:+.1f} .. {hi:+.1f}, force {flo:+.1f} .. {fhi:+.1f}")
+            lines.append(f"  {name(mujoco.mjtObj.mjOBJ_ACTUATOR, a):14s} motor on {tgt}: "
+                         f"gear {m.actuator_gear[a, 0]:g}, ctrl {lo:+.1f} .. {hi:+.1f}, force {flo:+.1f} .. {fhi:+.1f}")
     return "\n".join(lines)
 
 
 def run(args: argparse.Namespace) -> int:
-    """Build the model; write and/or describe it."""
+    """Build the model; write, describe and / or draw it."""
     import mujoco
 
     from exojax.sim.model import build_model
 
     cfg = config_from_args(args)
     model = build_model(cfg)
-    if args.xml is None and not args.describe:
-        raise ValueError("nothing to do: give --xml OUT.xml and/or --describe")
+    if args.xml is None and not args.describe and args.figure is None:
+        raise ConfigError("nothing to do: give --xml OUT.xml, --describe and / or --figure OUT.png")
     if args.describe:
         print(describe(model))
     if args.xml is not None:
@@ -113,4 +118,8 @@ def run(args: argparse.Namespace) -> int:
         mujoco.MjModel.from_xml_path(str(args.xml))  # must compile on its own
         print(f"wrote {args.xml} ({model.mj_model.nq} qpos, {model.mj_model.nu} actuators, "
               f"{model.total_mass:.2f} kg)")
+    if args.figure is not None:
+        from exojax.sim.figure import draw_standing
+
+        print(f"wrote {args.figure} ({draw_standing(args.figure, cfg)})")
     return 0

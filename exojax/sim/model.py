@@ -17,7 +17,6 @@ fields and in docs/model.md.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Any, Literal
@@ -25,11 +24,12 @@ from typing import Any, Literal
 import mujoco
 import numpy as np
 
+from exojax.config import ConfigError
+from exojax.gait import JOINTS
 from exojax.sim import muscles as musc
 from exojax.sim.inertia import MassPart, box_inertia, combine, fullinertia, rod_inertia
 
 SIDES = ("r", "l")
-JOINTS = ("hip", "knee", "ankle")
 GRAVITY = 9.81
 
 # --- Gait2392 geometry (OpenSim's Gait2392 model), MuJoCo frame -------------------------
@@ -193,7 +193,8 @@ class ModelConfig:
             lo, hi = getattr(self, name)
             if not -180 < lo < 0 < hi < 180:
                 raise ValueError(f"{name} = {(lo, hi)}: need -180 < low < 0 < high < 180")
-        for name in ("pelvis_tilt_stiffness", "pelvis_tilt_damping", "pelvis_tx_damping", "fixed_clearance", "friction"):
+        for name in ("pelvis_tilt_stiffness", "pelvis_tilt_damping", "pelvis_tx_damping", "fixed_clearance",
+                     "friction"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} = {getattr(self, name)}: must be >= 0")
 
@@ -255,7 +256,7 @@ def _visual(body: Any, name: str, a: tuple, b: tuple, radius: float, rgba: tuple
 def build_spec(cfg: ModelConfig = ModelConfig()) -> mujoco.MjSpec:
     """The MjSpec of the model for `cfg` (compile with `.compile()`)."""
     if cfg.tier != "sagittal":
-        raise ValueError(f"tier = {cfg.tier!r}: only 'sagittal' exists")
+        raise ConfigError(f"tier = {cfg.tier!r}: only 'sagittal' exists")
     spec = mujoco.MjSpec()
     spec.modelname = f"exojax_{cfg.tier}_{cfg.pelvis}"
     spec.compiler.degree = False
@@ -337,7 +338,7 @@ def build_spec(cfg: ModelConfig = ModelConfig()) -> mujoco.MjSpec:
 
     gear = cfg.exo_gear
     for side in SIDES:
-        for j, joint in enumerate(JOINTS):
+        for joint in JOINTS:
             lim = cfg.exo_torque_limit / gear
             a = spec.add_actuator(name=f"exo_{joint}_{side}", target=f"{joint}_{side}",
                                   trntype=mujoco.mjtTrn.mjTRN_JOINT)
@@ -455,8 +456,3 @@ def foot_vertical_force_native(model: ExoModel, data: mujoco.MjData) -> np.ndarr
                 world = f6[:3] @ c.frame.reshape(3, 3)
                 out[k] += world[2] if c.geom2 in model.foot_geoms[side] else -world[2]
     return out
-
-
-def replace(cfg: ModelConfig, **changes: Any) -> ModelConfig:
-    """A copy of `cfg` with fields changed (validated again)."""
-    return dataclasses.replace(cfg, **changes)
