@@ -213,7 +213,7 @@ def run(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     from exojax.pipeline.trainer import enable_compile_cache
 
-    enable_compile_cache()
+    enable_compile_cache(validating=cfg.train.eval_every > 0)
     with runs.RunLock(out):
         return _run_sweep(out, cfg, seeds, grid, members, stages, evaluate=not args.no_eval, progress=args.progress,
                           ensemble=args.ensemble)
