@@ -50,3 +50,18 @@ def write_pd_policy(folder: Path, layout: list[dict], torque_limit: float = 220.
     np.savez(folder / "actor.npz", **arrays)
     (folder / "manifest.json").write_text(json.dumps(manifest))
     return folder
+
+
+def checkpoint_arrays(run_dir: Path) -> list[np.ndarray]:
+    """Every array of the newest checkpoint of a run folder's whole train state (host numpy)."""
+    import jax
+
+    from exojax.agents import ddpg
+    from exojax.experiment import make_env
+    from exojax.pipeline import runs
+
+    cfg = runs.read_config(run_dir)
+    env = make_env(cfg.env)
+    template = jax.eval_shape(lambda: ddpg.init(env, cfg.agent, cfg.seed))
+    state, _ = ddpg.restore(run_dir / runs.CHECKPOINTS, template)
+    return [np.asarray(x) for x in jax.tree.leaves(state) if isinstance(x, jax.Array)]

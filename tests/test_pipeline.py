@@ -25,6 +25,7 @@ from exojax import policy as np_policy
 from exojax.experiment import load_experiment, make_env
 from exojax.pipeline import metrics as mlib
 from exojax.pipeline import policy_io, runs
+from eval_helpers import checkpoint_arrays
 
 REPO = Path(__file__).resolve().parents[1]
 TINY = REPO / "experiments" / "tiny.toml"
@@ -73,16 +74,6 @@ def resumed_run(root: Path, full_run: Path) -> dict:
     return {"dir": out, "steps_before": steps_before, "rows_before": rows_before, "status_before": status_before}
 
 
-def _ckpt_arrays(run_dir: Path) -> list[np.ndarray]:
-    cfg = runs.read_config(run_dir)
-    env = make_env(cfg.env)
-    from exojax.agents import ddpg
-
-    template = jax.eval_shape(lambda: ddpg.init(env, cfg.agent, cfg.seed))
-    state, _ = ddpg.restore(run_dir / runs.CHECKPOINTS, template)
-    return [np.asarray(x) for x in jax.tree.leaves(state) if isinstance(x, jax.Array)]
-
-
 def test_help_lists_pipeline_commands(capsys):
     with pytest.raises(SystemExit):
         cli.main(["--help"])
@@ -129,7 +120,7 @@ def test_resume_equals_uninterrupted_bitwise(full_run: Path, resumed_run: dict):
     out = resumed_run["dir"]
     assert resumed_run["steps_before"] == [50, 100] and resumed_run["status_before"] == "stopped"
     assert len(resumed_run["rows_before"]) == 2
-    a, b = _ckpt_arrays(full_run), _ckpt_arrays(out)
+    a, b = checkpoint_arrays(full_run), checkpoint_arrays(out)
     assert len(a) == len(b) and all(x.dtype == y.dtype and np.array_equal(x, y, equal_nan=True) for x, y in zip(a, b))
     assert policy_io.same_export(full_run / "policy", out / "policy")
     ra, rb = runs.read_csv(full_run / runs.METRICS), runs.read_csv(out / runs.METRICS)

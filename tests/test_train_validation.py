@@ -23,6 +23,7 @@ from exojax.config import ConfigError
 from exojax.experiment import experiment_from_dict, make_env
 from exojax.pipeline import metrics as mlib
 from exojax.pipeline import policy_io, runs
+from eval_helpers import checkpoint_arrays
 
 REPO = Path(__file__).resolve().parents[1]
 TINY = REPO / "experiments" / "tiny.toml"
@@ -76,16 +77,6 @@ def _strip(rows, drop=TIMING):
     return [{k: v for k, v in r.items() if k not in drop} for r in rows]
 
 
-def _state_arrays(run_dir: Path) -> list[np.ndarray]:
-    from exojax.agents import ddpg
-
-    cfg = runs.read_config(run_dir)
-    env = make_env(cfg.env)
-    template = jax.eval_shape(lambda: ddpg.init(env, cfg.agent, cfg.seed))
-    state, _ = ddpg.restore(run_dir / runs.CHECKPOINTS, template)
-    return [np.asarray(x) for x in jax.tree.leaves(state) if isinstance(x, jax.Array)]
-
-
 def _same_arrays(a: list[np.ndarray], b: list[np.ndarray]) -> bool:
     return len(a) == len(b) and all(x.dtype == y.dtype and np.array_equal(x, y, equal_nan=x.dtype.kind == "f")
                                     for x, y in zip(a, b))
@@ -104,7 +95,7 @@ def _same_tree(a, b) -> bool:
 
 
 def test_validation_leaves_the_training_bitwise_unchanged(plain: Path, full: Path):
-    assert _same_arrays(_state_arrays(plain), _state_arrays(full))
+    assert _same_arrays(checkpoint_arrays(plain), checkpoint_arrays(full))
     val_cols = set(mlib.val_columns(JOINTS))
     assert _strip(runs.read_csv(plain / runs.METRICS)) == _strip(runs.read_csv(full / runs.METRICS),
                                                                  (*TIMING, *val_cols))
@@ -170,7 +161,7 @@ def test_training_validation_equals_exojax_evaluate_stage_val(full: Path, root: 
 def test_resume_with_validation_is_bitwise_and_keeps_the_best(full: Path, resumed: Path):
     ra, rb = runs.read_csv(full / runs.METRICS), runs.read_csv(resumed / runs.METRICS)
     assert _strip(ra) == _strip(rb)  # val_* columns included: same evaluation points, same numbers
-    assert _same_arrays(_state_arrays(full), _state_arrays(resumed))
+    assert _same_arrays(checkpoint_arrays(full), checkpoint_arrays(resumed))
     assert policy_io.same_export(full / "policy", resumed / "policy")
     assert runs.read_run_json(full)["export"] == runs.read_run_json(resumed)["export"]
     (ma, pa), (mb, pb) = _best(full, 200), _best(resumed, 200)
