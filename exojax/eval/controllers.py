@@ -113,9 +113,13 @@ def computed_torque(env, wn=CT_WN, zeta=CT_ZETA, *, lookahead: float = CT_LOOKAH
     model (user commands 0 in the prediction): a disturbance that only the feedback term
     fights. With a perfect model this is the upper bound of a model-based tracking
     controller whose only unknown is the user. `lookahead`: desired state taken this many
-    control steps ahead (0 = now).
+    control steps ahead (0 = now). Under `env.randomize` the tracked joints' angles and
+    velocities are the observation's (delayed and noisy as the env makes them), and the model
+    stays the nominal one: the randomised plant is the model's error.
     """
     m = env.mjx_model
+    observed = env.config.randomize.enabled
+    i_ang, i_vel = _obs_index(env, "angle"), _obs_index(env, "velocity")
     limit = float(env.config.torque_limit)
     sides = env.config.actuated_sides
     q_idx = jnp.asarray(np.concatenate([env.model.qpos_joint[s] for s in sides]))
@@ -132,6 +136,8 @@ def computed_torque(env, wn=CT_WN, zeta=CT_ZETA, *, lookahead: float = CT_LOOKAH
         if len(sides) == 2:  # the other leg's goal is the same pattern half a cycle later
             parts.append(desired_state(env.desired, spec.desired_index, spec.desired_scale, phase + 0.5))
         q_des, qd_des, qdd_des = (jnp.concatenate(x) for x in zip(*parts))
+        if observed:  # the controller's sensors, not the simulator's state
+            d = d.replace(qpos=d.qpos.at[q_idx].set(obs[i_ang]), qvel=d.qvel.at[v_idx].set(obs[i_vel]))
         q, qd = d.qpos[q_idx], d.qvel[v_idx]
         a_ref = qdd_des + params["kp"] * (q_des - q) + params["kd"] * (qd_des - qd)
         # The model's prediction: no exo or user command (muscles stay unexcited), torque probes.

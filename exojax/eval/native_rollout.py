@@ -17,7 +17,7 @@ import numpy as np
 
 from exojax.eval import controllers as C
 from exojax.eval.protocol import Protocol
-from exojax.eval.rollout import RolloutResult, _summarise, episode_keys
+from exojax.eval.rollout import RolloutResult, _summarise, episode_keys, joint_ranges, safety_update, safety_zeros
 from exojax.sim.native import NativeExoGaitEnv, reset_noise
 from exojax.sim.observation import JOINTS, feature_indices
 
@@ -48,6 +48,9 @@ def computed_torque(env: NativeExoGaitEnv, wn=C.CT_WN, zeta=C.CT_ZETA, *, lookah
     kp, kd = wn_a**2, 2.0 * np.tile(np.asarray(zeta, np.float64), len(sides)) * wn_a
     scratch = mujoco.MjData(env.mj_model)
     limit = env.config.torque_limit
+    observed = env.config.randomize.enabled
+    i_ang, i_vel = _obs_index(env, "angle"), _obs_index(env, "velocity")
+    nominal = env.nominal_mj_model  # MJX's controller keeps the nominal model too
 
     def ctrl(obs, e):
         s = e.spec
@@ -57,14 +60,17 @@ def computed_torque(env: NativeExoGaitEnv, wn=C.CT_WN, zeta=C.CT_ZETA, *, lookah
         qd_des = np.concatenate([e.desired.lookup(s["desired_index"], p)[1] for p in phases]) * s["desired_scale"]
         qdd_des = np.concatenate([e.desired.acceleration(s["desired_index"], p) for p in phases]) * s["desired_scale"]
         d = e.data
-        a_ref = qdd_des + kp * (q_des - d.qpos[q_idx]) + kd * (qd_des - d.qvel[v_idx])
+        q, qd = (obs[i_ang], obs[i_vel]) if observed else (d.qpos[q_idx], d.qvel[v_idx])
+        a_ref = qdd_des + kp * (q_des - q) + kd * (qd_des - qd)
         acc = np.zeros((n + 1, n))
         for p in range(n + 1):
-            mujoco.mj_copyData(scratch, e.mj_model, d)
+            mujoco.mj_copyData(scratch, nominal, d)
             scratch.ctrl[:] = 0.0
+            if observed:
+                scratch.qpos[q_idx], scratch.qvel[v_idx] = q, qd
             if p > 0:
                 scratch.qfrc_applied[v_idx[p - 1]] += probe_nm
-            mujoco.mj_forward(e.mj_model, scratch)
+            mujoco.mj_forward(nominal, scratch)
             acc[p] = scratch.qacc[v_idx]
         a_mat = ((acc[1:] - acc[0]) / probe_nm).T
         with np.errstate(all="ignore"):
@@ -125,19 +131,35 @@ def run_protocol_native(env: NativeExoGaitEnv, protocol: Protocol, controller: N
     acc = {k: np.zeros((n,) + shape) for k, shape in (
         ("steps", ()), ("return", ()), ("failure", ()), ("abs_err", (nj,)), ("abs_exo", (nj,)), ("abs_user", (3,)),
         ("exo_work", (nj,)), ("exo_abs_work", (nj,)), ("user_work", (3,)), ("user_abs_work", (3,)))}
+    safety = {k: np.zeros((n, nj)) for k in safety_zeros(nj, np)}
+    ranges = joint_ranges(env)
+    sides = env.config.actuated_sides
+    q_idx = np.concatenate([env.model.qpos_joint[s] for s in sides])
+    v_idx = np.concatenate([env.model.qvel_joint[s] for s in sides])
     fields = ("desired_index", "desired_scale", "baseline_index", "baseline_scale", "kp", "kd", "user_torque_limit")
+
+    def truth(obs):
+        """Angle and goal (rad): the observation's, or the true ones where `env.randomize` may disturb it."""
+        if env.config.randomize.enabled:
+            q, _, g = env.tracked_truth()
+            return q, g
+        return obs[i_ang], obs[i_goal]
+
     for i in range(n):
         spec = {f: getattr(protocol, f)[i] for f in fields}
         nq, nv = reset_noise(keys[i], env.config)
-        obs = env.reset_to(spec, nq, nv)
-        ang[i, 0], goal[i, 0] = np.rad2deg(obs[i_ang]), np.rad2deg(obs[i_goal])
+        obs = env.reset_to(spec, nq, nv, key=keys[i])
+        q0, g0 = truth(obs)
+        ang[i, 0], goal[i, 0] = np.rad2deg(q0), np.rad2deg(g0)
+        prev_exo, has_prev = np.zeros(nj), 0.0
         for t in range(env.episode_length()):
             action = controller(obs, env)
             obs1, reward, done, m = env.step(action)
             err = np.asarray([m[f"abs_err_{j}_deg"] for j in joints])
             exo = np.asarray([m[f"exo_torque_{j}"] for j in joints])
             user = np.asarray([m[f"user_torque_{j}"] for j in JOINTS])
-            dq = 0.0 if m["failure"] else obs1[i_ang] - obs[i_ang]
+            q1, g1 = truth(obs1)
+            dq = 0.0 if m["failure"] else q1 - q0
             acc["steps"][i] += 1
             acc["return"][i] += reward
             acc["failure"][i] = max(acc["failure"][i], m["failure"])
@@ -148,11 +170,18 @@ def run_protocol_native(env: NativeExoGaitEnv, protocol: Protocol, controller: N
             acc["exo_abs_work"][i] += np.abs(exo * dq)
             acc["user_work"][i] += user * (dq[:3] if np.ndim(dq) else dq)
             acc["user_abs_work"][i] += np.abs(user * (dq[:3] if np.ndim(dq) else dq))
-            ang[i, t + 1], goal[i, t + 1], exo_tr[i, t] = np.rad2deg(obs1[i_ang]), np.rad2deg(obs1[i_goal]), exo
-            obs = obs1
+            counted = 0.0 if m["failure"] else 1.0
+            step_safety = safety_update({k: v[i] for k, v in safety.items()}, exo, prev_exo, has_prev,
+                                        env.data.qvel[v_idx], env.data.qpos[q_idx], ranges, env.config.torque_limit,
+                                        env.control_dt, counted, np)
+            for k, v in step_safety.items():
+                safety[k][i] = v
+            prev_exo, has_prev = exo, 1.0
+            ang[i, t + 1], goal[i, t + 1], exo_tr[i, t] = np.rad2deg(q1), np.rad2deg(g1), exo
+            obs, q0 = obs1, q1
             if done:
                 break
         if progress is not None and ((i + 1) % max(1, n // 10) == 0 or i + 1 == n):
             progress(i + 1, n)
-    return RolloutResult(metrics=_summarise(acc, joints), angle_deg=ang, goal_deg=goal, exo_torque=exo_tr,
+    return RolloutResult(metrics=_summarise({**acc, **safety}, joints), angle_deg=ang, goal_deg=goal, exo_torque=exo_tr,
                          joint_names=joints)

@@ -16,8 +16,15 @@ Per episode (all degrees / N m / J, joints in the env's tracked order):
   the control step and tau the torque at its end (exact for the exo's held torque, a
   control-rate estimate for the user's PD torque, which varies over the substeps);
   `exo_share` = sum |exo torque| / (sum |exo| + sum |user|) over the affected leg;
+- safety (`SAFETY`, per tracked joint, control-rate samples at the end of each step): peak
+  |exo torque| (N m); RMS exo torque rate (N m/s, change between consecutive steps over
+  control_dt); peak mechanical power |tau * qdot| (W); share of steps at the torque limit
+  (|tau| >= 99.9 % of env.torque_limit); share of steps at a joint range limit (the joint
+  beyond its mechanical range, where MuJoCo's limit constraint pushes back); the user's
+  side of the interaction is `user_torque_<joint>_mean_abs` above;
 - trajectories (length + 1 points from the reset, NaN after the end): angle, goal (deg)
-  and exo torque (N m) of the tracked joints.
+  and exo torque (N m) of the tracked joints: the true ones, also where `env.randomize`
+  delays and disturbs the observation.
 """
 
 from __future__ import annotations
@@ -34,6 +41,16 @@ from exojax.eval.controllers import Controller
 from exojax.eval.protocol import Protocol
 from exojax.sim.env import EpisodeSpec
 from exojax.sim.observation import JOINTS, feature_indices
+
+AT_LIMIT = 0.999  # |exo torque| at or above this share of env.torque_limit counts as at the limit
+# Per-episode safety metrics, `<name>_<joint>` per tracked joint: (name, unit, what).
+SAFETY = (
+    ("exo_torque_peak", "N m", "peak |exo torque|"),
+    ("exo_torque_rate_rms", "N m/s", "RMS exo torque rate"),
+    ("exo_power_peak", "W", "peak |exo torque x joint velocity|"),
+    ("at_torque_limit_share", "1", "share of steps at the torque limit"),
+    ("at_joint_limit_share", "1", "share of steps at a joint range limit"),
+)
 
 
 @dataclass(frozen=True)
@@ -81,12 +98,52 @@ def tracked_names(env) -> tuple[str, ...]:
     return tuple(names)
 
 
+def joint_ranges(env) -> tuple[np.ndarray, np.ndarray]:
+    """Lower and upper mechanical limits (rad) of the tracked joints, in `tracked_names` order."""
+    ranges = np.concatenate([env.model.joint_range[s] for s in env.config.actuated_sides])
+    return ranges[:, 0], ranges[:, 1]
+
+
+def safety_zeros(n_joints: int, xp: Any = jnp) -> dict[str, Any]:
+    """The safety accumulators of one episode, all zero."""
+    return {k: xp.zeros((n_joints,)) for k in ("peak_exo", "rate_sq", "rate_n", "peak_power", "at_tlim", "at_jlim")}
+
+
+def safety_update(acc: dict[str, Any], exo: Any, prev_exo: Any, has_prev: Any, v: Any, q: Any,
+                  ranges: tuple[np.ndarray, np.ndarray], limit: float, dt: float, live: Any,
+                  xp: Any = jnp) -> dict[str, Any]:
+    """The safety accumulators after one counted step (live 1) or an uncounted one (0); numpy or jnp."""
+    rate = (exo - prev_exo) / dt
+    at_limit = (xp.abs(exo) >= AT_LIMIT * limit).astype(exo.dtype)
+    beyond = ((q < ranges[0]) | (q > ranges[1])).astype(exo.dtype)
+    return {
+        "peak_exo": xp.maximum(acc["peak_exo"], live * xp.abs(exo)),
+        "rate_sq": acc["rate_sq"] + live * has_prev * rate**2,
+        "rate_n": acc["rate_n"] + live * has_prev,
+        "peak_power": xp.maximum(acc["peak_power"], live * xp.abs(exo * v)),
+        "at_tlim": acc["at_tlim"] + live * at_limit,
+        "at_jlim": acc["at_jlim"] + live * beyond,
+    }
+
+
 def make_episode_fn(env, controller_fn, length: int):
     """f(params, spec, key) -> per-episode sums and per-step trajectories of one episode."""
     sides = env.config.actuated_sides
     i_ang = jnp.asarray(feature_indices(env.observation_layout, sides, "angle"))
     i_goal = jnp.asarray(feature_indices(env.observation_layout, sides, "goal"))
     joints = tracked_names(env)
+    ranges = tuple(jnp.asarray(r, jnp.float32) for r in joint_ranges(env))
+    limit, dt = float(env.config.torque_limit), float(env.dt)
+    v_idx = jnp.asarray(np.concatenate([env.model.qvel_joint[s] for s in sides]))
+    q_idx = jnp.asarray(np.concatenate([env.model.qpos_joint[s] for s in sides]))
+
+    def truth(s):
+        """Angle and goal (rad) of the tracked joints: the observation's, or the true ones where
+        `env.randomize` may delay and disturb it (the same numbers when it is off)."""
+        if env.config.randomize.enabled:
+            q, _, goal = env.tracked_truth(s)
+            return q, goal
+        return s.obs[i_ang], s.obs[i_goal]
 
     def episode(params, spec, key):
         s0 = env.reset_to(spec, key)
@@ -94,10 +151,11 @@ def make_episode_fn(env, controller_fn, length: int):
         nj = len(joints)
         acc0 = {"steps": jnp.zeros(()), "return": jnp.zeros(()), "failure": jnp.zeros(()),
                 "abs_err": zeros(nj), "abs_exo": zeros(nj), "abs_user": zeros(3),
-                "exo_work": zeros(nj), "exo_abs_work": zeros(nj), "user_work": zeros(3), "user_abs_work": zeros(3)}
+                "exo_work": zeros(nj), "exo_abs_work": zeros(nj), "user_work": zeros(3), "user_abs_work": zeros(3),
+                **safety_zeros(nj)}
 
         def body(carry, _):
-            s, alive, acc = carry
+            s, alive, acc, prev_exo, has_prev = carry
             action = controller_fn(params, s.obs, s)
             s1 = env.step(s, action)
             live = alive.astype(jnp.float32)
@@ -105,8 +163,12 @@ def make_episode_fn(env, controller_fn, length: int):
             err = jnp.stack([m[f"abs_err_{j}_deg"] for j in joints])
             exo = jnp.stack([m[f"exo_torque_{j}"] for j in joints])
             user = jnp.stack([m[f"user_torque_{j}"] for j in JOINTS])
-            dq = s1.obs[i_ang] - s.obs[i_ang]
-            dq = jnp.where(m["failure"] > 0, 0.0, dq)
+            (q0, _), (q1, goal1) = truth(s), truth(s1)
+            dq = jnp.where(m["failure"] > 0, 0.0, q1 - q0)
+            counted = live * (1.0 - m["failure"])  # a failing step's metrics are zeroed by the env
+            d1 = s1.pipeline_state
+            safety = safety_update(acc, exo, prev_exo, has_prev, d1.qvel[v_idx], d1.qpos[q_idx], ranges, limit, dt,
+                                   counted)
             acc = {
                 # a failing step's errors are zeroed by the env: do not count it in the mean
                 "steps": acc["steps"] + live * (1.0 - m["failure"]),
@@ -119,17 +181,20 @@ def make_episode_fn(env, controller_fn, length: int):
                 "exo_abs_work": acc["exo_abs_work"] + live * jnp.abs(exo * dq),
                 "user_work": acc["user_work"] + live * user * dq[:3],
                 "user_abs_work": acc["user_abs_work"] + live * jnp.abs(user * dq[:3]),
+                **safety,
             }
             nan = jnp.where(alive, 0.0, jnp.nan)
-            out = (jnp.rad2deg(s1.obs[i_ang]) + nan, jnp.rad2deg(s1.obs[i_goal]) + nan, exo + nan)
+            out = (jnp.rad2deg(q1) + nan, jnp.rad2deg(goal1) + nan, exo + nan)
             # Freeze a finished episode: later steps neither count nor move it.
             s_next = jax.tree_util.tree_map(lambda a, b: jnp.where(alive, a, b), s1, s)
             alive_next = alive & (s1.done == 0)
-            return (s_next, alive_next, acc), out
+            return (s_next, alive_next, acc, exo, jnp.ones(())), out
 
-        (_, _, acc), (ang, goal, exo) = jax.lax.scan(body, (s0, jnp.asarray(True), acc0), None, length=length)
-        ang = jnp.concatenate([jnp.rad2deg(s0.obs[i_ang])[None], ang])
-        goal = jnp.concatenate([jnp.rad2deg(s0.obs[i_goal])[None], goal])
+        carry0 = (s0, jnp.asarray(True), acc0, zeros(nj), jnp.zeros(()))
+        (_, _, acc, _, _), (ang, goal, exo) = jax.lax.scan(body, carry0, None, length=length)
+        q_start, goal_start = truth(s0)
+        ang = jnp.concatenate([jnp.rad2deg(q_start)[None], ang])
+        goal = jnp.concatenate([jnp.rad2deg(goal_start)[None], goal])
         return acc, ang, goal, exo
 
     return episode
@@ -155,6 +220,13 @@ def _summarise(acc: dict[str, np.ndarray], joints: tuple[str, ...]) -> dict[str,
         out[f"user_abs_work_{j}_j"] = acc["user_abs_work"][:, i]
     exo_sum, user_sum = acc["abs_exo"][:, :3].sum(1), acc["abs_user"].sum(1)
     out["exo_share"] = exo_sum / np.maximum(exo_sum + user_sum, 1e-9)
+    values = {"exo_torque_peak": acc["peak_exo"],
+              "exo_torque_rate_rms": np.sqrt(acc["rate_sq"] / np.maximum(acc["rate_n"], 1.0)),
+              "exo_power_peak": acc["peak_power"],
+              "at_torque_limit_share": acc["at_tlim"] / n[:, None], "at_joint_limit_share": acc["at_jlim"] / n[:, None]}
+    for name, _, _ in SAFETY:
+        for i, j in enumerate(joints):
+            out[f"{name}_{j}"] = values[name][:, i]
     return out
 
 

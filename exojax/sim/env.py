@@ -15,7 +15,12 @@ observation / reward are replaced by finite values so no NaN leaves the env.
 Training episodes may carry a desired-pattern augmentation (`EnvConfig.augment`: a blend of
 two set patterns plus a per-joint offset); evaluation specs never do, and with it off the
 spec's augmentation fields are None, so the program is the same as without the feature.
-The same holds for the observed phase's per-episode error (`EnvConfig.obs.phase_noise`).
+The same holds for the observed phase's per-episode error (`EnvConfig.obs.phase_noise`) and
+for domain randomisation (`EnvConfig.randomize`, `exojax.sim.randomize`): with it on, the spec
+carries the episode's draws (`EpisodeSpec.rand`), each step runs on an `mjx.Model` whose
+randomised fields are that episode's values, and `info` holds the delay lines of the
+observation and the action; `State.obs` is then what the controller sees (delayed, noisy),
+while reward and metrics are the true state's.
 """
 
 from __future__ import annotations
@@ -30,6 +35,7 @@ from mujoco import mjx
 from exojax import gait
 from exojax.gait.table import lookup_acceleration
 from exojax.sim import driver
+from exojax.sim import randomize as R
 from exojax.sim.env_config import EnvConfig
 from exojax.sim.model import ExoModel, build_model, foot_vertical_force
 from exojax.sim.observation import JOINTS, observation_layout
@@ -60,6 +66,9 @@ class EpisodeSpec:
     offset: jax.Array | None = None
     # Error of the observed phase (cycles, training only: `EnvConfig.obs.phase_noise`); None = exact.
     phase_offset: jax.Array | None = None
+    # Domain randomisation draws (`EnvConfig.randomize`); None = the nominal env (randomisation
+    # off). With it on, `reset_to` fills a None with the nominal draws.
+    rand: R.Randomization | None = None
 
 
 class ExoGaitEnv(Env):
@@ -136,6 +145,13 @@ class ExoGaitEnv(Env):
             band=float(np.deg2rad(config.band_deg)),
         )
         self._layout = observation_layout(config)
+        self._randomized = config.randomize.enabled
+        if self._randomized:
+            self._rand_sizes = R.sizes(self.mj_model, config)
+            self._rand_index = R.field_index(self.model, config)
+            self._noise_mq, self._noise_mv = (jnp.asarray(x) for x in R.noise_matrices(self._layout, config))
+            self._obs_line = config.delay_steps("obs_latency_range")[1] + 1  # newest + the oldest that can be read
+            self._act_line = max(config.delay_steps("control_delay_range")[1], 1)
         kp, kd = driver.joint_gains(config)
         self._drv_kp, self._drv_kd = jnp.asarray(kp, jnp.float32), jnp.asarray(kd, jnp.float32)
         wn = np.tile(config.driver.ct_wn, len(self._sides))
@@ -205,6 +221,8 @@ class ExoGaitEnv(Env):
         if c.obs.phase_noise > 0.0:  # own key stream: the draws above stay as they were
             kp = jax.random.fold_in(rng, 0xF45E)
             spec = spec.replace(phase_offset=c.obs.phase_noise * jax.random.uniform(kp, (), minval=-1.0, maxval=1.0))
+        if self._randomized:  # own key stream (randomize.DRAW_FOLD) as well
+            spec = spec.replace(rand=R.draw(R.uniforms(rng, *self._rand_sizes), c, *self._rand_sizes, jnp))
         a = c.augment
         if not a.enabled:
             return spec
@@ -227,6 +245,10 @@ class ExoGaitEnv(Env):
     def reset_to(self, spec: EpisodeSpec, rng: jax.Array) -> State:
         """Start the episode `spec` near the desired pattern's first frame (small noise)."""
         c = self.config
+        if spec.rand is not None and not self._randomized:
+            raise ValueError("the episode spec carries randomisation draws but env.randomize is off")
+        if self._randomized and spec.rand is None:
+            spec = spec.replace(rand=R.nominal(c, *self._rand_sizes, jnp))
         k_q, k_v, k_next = jax.random.split(rng, 3)
         stride = self._stride_time(spec)
         length = self._episode_length(spec)
@@ -254,6 +276,11 @@ class ExoGaitEnv(Env):
             "perturb_left": jnp.zeros((3,), jnp.int32),
         }
         obs = self._observe(d, spec, info, jnp.zeros(()))
+        if self._randomized:  # the delay lines start full of the first reading and of no command
+            first = R.noisy(obs, R.sensor_noise(k_next), spec.rand, self._noise_mq, self._noise_mv)
+            info["obs_line"] = jnp.tile(first[None], (self._obs_line, 1))
+            info["action_line"] = jnp.zeros((self._act_line, self.action_size))
+            obs = info["obs_line"][spec.rand.obs_delay]
         zero = jnp.zeros(())
         metrics = self._zero_metrics()
         return State(pipeline_state=d, obs=obs, reward=zero, done=zero, metrics=metrics, info=info)
@@ -277,10 +304,25 @@ class ExoGaitEnv(Env):
         # The user's targets for this control step (their intent, read at the current phase).
         tgt_b, tgt_h, vtgt_b, vtgt_h = self._user_targets(spec, phase_now)
         rng, k_pert = jax.random.split(info["rng"])
-        pert_torque, pert_left = self._perturbation(k_pert, info["perturb_torque"], info["perturb_left"])
+        rand = spec.rand
+        kp_u, kd_u, lim_u = spec.kp, spec.kd, spec.user_torque_limit
+        if rand is None:
+            mjm = self.mjx_model
+            pert_torque, pert_left = self._perturbation(k_pert, info["perturb_torque"], info["perturb_left"])
+        else:  # this episode's plant, user and delays
+            mjm = R.apply_mjx(self.mjx_model, rand, self._rand_index)
+            kp_u, kd_u = kp_u * rand.user_gain_scale, kd_u * rand.user_gain_scale
+            lim_u = lim_u * rand.user_torque_scale
+            pert_torque, pert_left = self._perturbation(k_pert, info["perturb_torque"], info["perturb_left"],
+                                                        rand.perturbation_torque)
+            line = info["action_line"]  # the commands of the last steps, newest first
+            action_line = R.push(line, action, jnp)
+            action = jnp.where(rand.action_delay > 0, line[jnp.maximum(rand.action_delay - 1, 0)], action)
 
         if c.drive == "torque":  # the action is the exo torque, held for the control step
             exo = jnp.clip(action, -1.0, 1.0) * (c.torque_limit / self._exo_gear)  # actuator ctrl
+            if rand is not None:
+                exo = exo * rand.torque_scale
             ctrl0 = d0.ctrl.at[self._exo_act].set(exo)
         else:  # the action moves the physics-rate driver's setpoint / adds its feedforward
             ctrl0 = d0.ctrl
@@ -291,10 +333,10 @@ class ExoGaitEnv(Env):
         def user_torque(d):
             q_a, v_a = d.qpos[self._q_aff], d.qvel[self._v_aff]
             q_o, v_o = d.qpos[self._q_oth], d.qvel[self._v_oth]
-            lim = spec.user_torque_limit
-            u_a = jnp.clip(spec.kp * (tgt_b - q_a) + spec.kd * (vtgt_b - v_a), -lim, lim)
-            u_a = u_a + pert_torque + self._spasticity(v_a)
-            u_o = jnp.clip(spec.kp * (tgt_h - q_o) + spec.kd * (vtgt_h - v_o), -lim, lim)
+            lim = lim_u
+            u_a = jnp.clip(kp_u * (tgt_b - q_a) + kd_u * (vtgt_b - v_a), -lim, lim)
+            u_a = u_a + pert_torque + self._spasticity(v_a, None if rand is None else rand.spasticity_gain)
+            u_o = jnp.clip(kp_u * (tgt_h - q_o) + kd_u * (vtgt_h - v_o), -lim, lim)
             return u_a, u_o
 
         def substep(i, carry):
@@ -308,8 +350,9 @@ class ExoGaitEnv(Env):
             ctrl = ctrl0.at[self._user_aff].set(u_a).at[self._user_oth].set(u_o)
             if c.drive == "impedance":
                 phase_i = (first + i + 1) * self.physics_dt / stride  # the end of this physics step
-                ctrl = ctrl.at[self._exo_act].set(self._driver_ctrl(d, ctrl, spec, phase_i, cmd))
-            return mjx.step(self.mjx_model, d.replace(ctrl=ctrl)), u_a, u_o
+                exo_i = self._driver_ctrl(d, ctrl, spec, phase_i, cmd)
+                ctrl = ctrl.at[self._exo_act].set(exo_i if rand is None else exo_i * rand.torque_scale)
+            return mjx.step(mjm, d.replace(ctrl=ctrl)), u_a, u_o
 
         zeros3 = jnp.zeros((3,))
         d, _, _ = jax.lax.fori_loop(0, self.n_substeps, substep, (d0, zeros3, zeros3))
@@ -337,6 +380,11 @@ class ExoGaitEnv(Env):
         done = jnp.where(finite, truncation, jnp.ones_like(truncation))
         new_info["truncation"] = truncation
         obs = self._observe(d, spec, new_info, phase)
+        if rand is not None:  # what the controller sees: noisy, from obs_delay steps ago
+            fresh = R.noisy(obs, R.sensor_noise(k_pert), rand, self._noise_mq, self._noise_mv)
+            new_info["obs_line"] = R.push(info["obs_line"], fresh, jnp)
+            new_info["action_line"] = action_line
+            obs = new_info["obs_line"][rand.obs_delay]
 
         err_deg = jnp.rad2deg(jnp.abs(goal - q))
         exo_applied = d.actuator_force[self._exo_act] * self._exo_gear
@@ -500,24 +548,36 @@ class ExoGaitEnv(Env):
         other = lookup_acceleration(self.desired, spec.desired_index, phase + 0.5)
         return jnp.concatenate([acc, gait.scale(other, spec.desired_scale)])
 
-    def _perturbation(self, rng: jax.Array, torque: jax.Array, left: jax.Array):
-        """Random torque pulses on the affected leg (off when perturbation_torque is 0)."""
+    def _perturbation(self, rng: jax.Array, torque: jax.Array, left: jax.Array, peak: jax.Array | None = None):
+        """Random torque pulses on the affected leg, of peak `peak` N m (None: [env.user]'s; off at 0)."""
         u = self.config.user
-        if u.perturbation_torque == 0.0:
-            return torque, left
+        if peak is None:
+            if u.perturbation_torque == 0.0:
+                return torque, left
+            peak = u.perturbation_torque
         k_start, k_size = jax.random.split(rng)
         start = jax.random.uniform(k_start, (3,)) < u.perturbation_rate * self.control_dt
-        size = jax.random.uniform(k_size, (3,), minval=-1.0, maxval=1.0) * u.perturbation_torque
+        size = jax.random.uniform(k_size, (3,), minval=-1.0, maxval=1.0) * peak
         n = max(1, int(round(u.perturbation_duration / self.control_dt)))
         new = start & (left <= 0)
         left = jnp.where(new, n, jnp.maximum(left - 1, 0))
         torque = jnp.where(new, size, jnp.where(left > 0, torque, 0.0))
         return torque, left
 
-    def _spasticity(self, v: jax.Array) -> jax.Array:
-        """Velocity-dependent resistance beyond a threshold speed (off when the gain is 0)."""
+    def _spasticity(self, v: jax.Array, gain: jax.Array | None = None) -> jax.Array:
+        """Velocity-dependent resistance beyond a threshold speed, gain `gain` (None: [env.user]'s; off at 0)."""
         u = self.config.user
-        if u.spasticity_gain == 0.0:
-            return jnp.zeros_like(v)
+        if gain is None:
+            if u.spasticity_gain == 0.0:
+                return jnp.zeros_like(v)
+            gain = u.spasticity_gain
         excess = jnp.maximum(jnp.abs(v) - u.spasticity_threshold, 0.0)
-        return -u.spasticity_gain * jnp.sign(v) * excess
+        return -gain * jnp.sign(v) * excess
+
+    def tracked_truth(self, state: State) -> tuple[jax.Array, jax.Array, jax.Array]:
+        """True angles (rad), velocities (rad/s) and goals (rad) of the tracked joints at `state`
+        (the observation may be delayed and noisy under `env.randomize`)."""
+        d = state.pipeline_state
+        phase = state.info["step"] * self.control_dt / state.info["stride_time"]
+        goal, _ = self._tracked_goal(state.info["spec"], phase)
+        return self._tracked(d.qpos, velocity=False), self._tracked(d.qvel, velocity=True), goal

@@ -238,6 +238,77 @@ class DriverConfig:
         return 2 if self.action == "offset+torque" else 1
 
 
+# Scale ranges of `RandomizeConfig`: (field, lowest allowed low end, open at 0, largest high end).
+_SCALES = (
+    ("mass_scale_range", 0.0, True, 10.0),
+    ("damping_scale_range", 0.0, False, 100.0),
+    ("frictionloss_scale_range", 0.0, False, 100.0),
+    ("armature_scale_range", 0.0, False, 100.0),
+    ("floor_friction_scale_range", 0.0, True, 10.0),
+    ("torque_scale_range", 0.0, True, 10.0),
+    ("user_gain_scale_range", 0.0, False, 100.0),
+    ("user_torque_scale_range", 0.0, True, 100.0),
+)
+# Seconds ranges (whole multiples of model.control_dt, checked by EnvConfig) and noise SDs.
+_DELAYS = ("obs_latency_range", "control_delay_range")
+_NOISES = (("angle_noise_deg_range", 90.0), ("velocity_noise_deg_s_range", 1e4))
+
+
+@dataclasses.dataclass(frozen=True)
+class RandomizeConfig:
+    """Domain randomisation for sim-to-real, drawn per episode at reset (beyond the paper; off).
+
+    Every field is a uniform range [low, high]; low = high fixes the value, and the defaults
+    (scales 1, delays and noise 0) are the nominal env, bitwise. The draws live in the
+    episode spec (`exojax.sim.randomize.Randomization`), so an evaluation can set any value
+    for an episode. What each factor acts on:
+
+    - mass: each segment body (pelvis, thighs, shanks, feet) gets its own factor on its mass
+      and its rotational inertia (a lighter or denser segment of the same shape); the harness
+      lifts a fixed share of the pelvis body's weight, so it scales with the pelvis factor.
+    - damping, frictionloss, armature: the six hip / knee / ankle hinges (drive + joint), each
+      its own factor on `model.exo_damping`, `exo_frictionloss`, `exo_armature`.
+    - floor friction: one factor per episode on the sliding friction of the foot-floor
+      contact (the floor and the heel / toe spheres together: MuJoCo takes the larger one).
+    - torque: exo command -> applied torque, one factor per actuated motor (a torque
+      constant off its datasheet); the applied torque stays within the motor's range.
+    - latency (observation) and control delay: whole control steps (seconds here, multiples of
+      `model.control_dt`); the controller sees the observation of k steps ago, its command
+      acts j steps later. The physics-rate impedance driver reads its own encoders undelayed.
+    - sensor noise: Gaussian, SD drawn per episode, fresh every control step, on the observed
+      joint angles (and so the errors) and velocities; accelerations and goals stay exact.
+    - user: their PD gains (kp, kd) and their torque limit (with the range of their torque
+      actuators) scaled, e.g. beyond the training range of [env.user].
+    The plant is what changes: model-based controllers keep the nominal model.
+    """
+
+    mass_scale_range: tuple[float, float] = (1.0, 1.0)
+    damping_scale_range: tuple[float, float] = (1.0, 1.0)
+    frictionloss_scale_range: tuple[float, float] = (1.0, 1.0)
+    armature_scale_range: tuple[float, float] = (1.0, 1.0)
+    floor_friction_scale_range: tuple[float, float] = (1.0, 1.0)
+    torque_scale_range: tuple[float, float] = (1.0, 1.0)
+    obs_latency_range: tuple[float, float] = (0.0, 0.0)  # s
+    control_delay_range: tuple[float, float] = (0.0, 0.0)  # s
+    angle_noise_deg_range: tuple[float, float] = (0.0, 0.0)  # SD, deg
+    velocity_noise_deg_s_range: tuple[float, float] = (0.0, 0.0)  # SD, deg/s
+    user_gain_scale_range: tuple[float, float] = (1.0, 1.0)
+    user_torque_scale_range: tuple[float, float] = (1.0, 1.0)
+
+    def __post_init__(self) -> None:
+        for name, lo, open_lo, hi in _SCALES:
+            _range(f"env.randomize.{name}", getattr(self, name), lo, hi, open_lo=open_lo)
+        for name in _DELAYS:
+            _range(f"env.randomize.{name}", getattr(self, name), 0.0, 1.0)
+        for name, hi in _NOISES:
+            _range(f"env.randomize.{name}", getattr(self, name), 0.0, hi)
+
+    @property
+    def enabled(self) -> bool:
+        """Whether any field differs from the nominal env (the episode spec then carries draws)."""
+        return self != RandomizeConfig()
+
+
 @dataclasses.dataclass(frozen=True)
 class EnvConfig:
     """Everything that defines an exoskeleton gait training distribution."""
@@ -272,6 +343,7 @@ class EnvConfig:
     augment: AugmentConfig = AugmentConfig()
     residual: ResidualConfig = ResidualConfig()
     user: UserConfig = UserConfig()
+    randomize: RandomizeConfig = RandomizeConfig()
     model: ModelConfig = ModelConfig()
 
     def __post_init__(self) -> None:
@@ -303,6 +375,16 @@ class EnvConfig:
             if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
                 raise ValueError(f"{name} = {value} must be a whole multiple of {base_name} = {base} "
                                  "(the user's torque is held for whole physics steps within a control step)")
+        for name in _DELAYS:  # delay lines hold whole control steps
+            for value in getattr(self.randomize, name):
+                ratio = value / self.model.control_dt
+                if abs(ratio - round(ratio)) > 1e-6:
+                    raise ValueError(f"env.randomize.{name} = {list(getattr(self.randomize, name))}: {value} s is not "
+                                     f"a whole multiple of env.model.control_dt = {self.model.control_dt} s")
+
+    def delay_steps(self, name: str) -> tuple[int, int]:
+        """`randomize.obs_latency_range` or `control_delay_range` in whole control steps."""
+        return tuple(int(round(v / self.model.control_dt)) for v in getattr(self.randomize, name))
 
     @property
     def user_substeps(self) -> int:

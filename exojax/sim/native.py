@@ -13,18 +13,29 @@ episode can start from exactly the state MJX drew; `reset_noise` draws it as the
 does from a jax key (a host-side copy of the same formula). Random torque perturbations
 (`user.perturbation_torque > 0`) are drawn from a numpy generator here: same distribution
 as MJX, not the same pulses.
+
+Domain randomisation (`env.randomize`): a spec's `rand` (the MJX draws, or `draw_randomization`
+of the same spec key: the same values) is written into this env's own copy of the MjModel at
+reset (`exojax.sim.randomize.model_fields`, the function MJX uses), and the delay lines and the
+sensor noise run as in MJX. Given the MJX episode's reset key (`reset_to(..., key=)`), the
+sensor noise is MJX's, draw for draw (jax.random on the host); without it, a numpy generator's.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
+import copy
+import dataclasses
+
+import jax
 import mujoco
 import numpy as np
 
 from exojax import gait
 from exojax.gait.table import N_SEGMENTS, spline_coefficients
 from exojax.sim import driver
+from exojax.sim import randomize as R
 from exojax.sim.env_config import EnvConfig
 from exojax.sim.model import ExoModel, build_model, foot_vertical_force_native
 from exojax.sim.observation import JOINTS, observation_layout
@@ -119,6 +130,19 @@ class NativeExoGaitEnv:
             self._foot_geoms = np.concatenate([m.foot_geoms["r"], m.foot_geoms["l"]])
             self._foot_radius = self.mj_model.geom_size[self._foot_geoms, 0]
         self._pert_rng = np.random.default_rng(perturbation_seed)
+        self._randomized = config.randomize.enabled
+        self.nominal_mj_model = self.mj_model  # what model-based controllers assume
+        if self._randomized:  # an own copy to write each episode's values into, and the nominal ones
+            self.mj_model = copy.deepcopy(self.mj_model)
+            self.data = mujoco.MjData(self.mj_model)
+            self._nominal = R.nominal_fields_of(self.mj_model)
+            self._rand_sizes = R.sizes(self.mj_model, config)
+            self._rand_index = R.field_index(m, config)
+            self._noise_mq, self._noise_mv = R.noise_matrices(self._layout, config)
+            self._obs_line_n = config.delay_steps("obs_latency_range")[1] + 1
+            self._act_line_n = max(config.delay_steps("control_delay_range")[1], 1)
+            self._noise_rng = np.random.default_rng(perturbation_seed + 1)
+        self.rand: R.Randomization | None = None
         self.spec: dict[str, float] = {}
         self.step_count = 0
 
@@ -148,9 +172,19 @@ class NativeExoGaitEnv:
         return int(self.episode_lengths[int(self.spec["desired_index"])])
 
     # ------------------------------------------------------------------ episodes
-    def reset_to(self, spec: Any, noise_q: np.ndarray | None = None, noise_v: np.ndarray | None = None) -> np.ndarray:
-        """Start episode `spec` at the desired first frame plus the given noise (zero if None)."""
+    def draw_randomization(self, spec_key: Any) -> R.Randomization:
+        """The randomisation `ExoGaitEnv.sample_spec(spec_key)` draws (same uniforms, numpy float64)."""
+        u = np.asarray(R.uniforms(spec_key, *self._rand_sizes), np.float64)
+        return R.draw(u, self.config, *self._rand_sizes, np)
+
+    def reset_to(self, spec: Any, noise_q: np.ndarray | None = None, noise_v: np.ndarray | None = None, *,
+                 key: Any = None) -> np.ndarray:
+        """Start episode `spec` at the desired first frame plus the given noise (zero if None).
+
+        `key`: the MJX episode's reset key (`ExoGaitEnv.reset_to(spec, key)`), for MJX's sensor noise.
+        """
         self.spec = {k: _spec_value(spec, k) for k in SPEC_FIELDS}
+        self._reset_randomization(spec, key)
         self.spec["desired_index"] = int(self.spec["desired_index"])
         self.spec["baseline_index"] = int(self.spec["baseline_index"])
         nq = np.zeros(6) if noise_q is None else np.asarray(noise_q, np.float64)
@@ -175,7 +209,35 @@ class NativeExoGaitEnv:
         self._qacc = np.zeros(3 * len(self._sides))
         self._pert_torque, self._pert_left = np.zeros(3), np.zeros(3, np.int64)
         self.failed = False
-        return self._observe(0.0)
+        obs = self._observe(0.0)
+        if self.rand is None:
+            return obs
+        first = R.noisy(obs, self._sensor_noise(self._key), self.rand, self._noise_mq, self._noise_mv)
+        self._obs_line = np.tile(first[None], (self._obs_line_n, 1))
+        self._action_line = np.zeros((self._act_line_n, self.action_size))
+        return self._obs_line[int(self.rand.obs_delay)].copy()
+
+    def _reset_randomization(self, spec: Any, key: Any) -> None:
+        """This episode's draws (the spec's, or nominal) into the model; the key chain of MJX's noise."""
+        rand = spec.get("rand") if isinstance(spec, dict) else getattr(spec, "rand", None)
+        if not self._randomized:
+            if rand is not None:
+                raise ValueError("the episode spec carries randomisation draws but env.randomize is off")
+            return
+        if rand is None:
+            rand = R.nominal(self.config, *self._rand_sizes, np, np.float64)
+        self.rand = R.Randomization(**{f: np.asarray(getattr(rand, f), np.int32 if f.endswith("delay") else np.float64)
+                                       for f in (x.name for x in dataclasses.fields(R.Randomization))})
+        for name, value in R.model_fields(self._nominal, self.rand, self._rand_index, np).items():
+            getattr(self.mj_model, name)[:] = value
+        # MJX: info["rng"] = split(key, 3)[2] at reset, split again every step
+        self._key = None if key is None else jax.random.split(key, 3)[2]
+
+    def _sensor_noise(self, key: Any) -> np.ndarray:
+        """Standard normal (2, 6): MJX's draw for `key`, or the numpy generator's without one."""
+        if key is None:
+            return self._noise_rng.standard_normal((2, R.N_HINGES))
+        return np.asarray(R.sensor_noise(key), np.float64)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, dict[str, float]]:
         """One control step; returns (obs, reward, done, metrics) as the MJX env's State fields."""
@@ -184,31 +246,45 @@ class NativeExoGaitEnv:
         stride = self.desired.stride_time[s["desired_index"]]
         phase_now = k * self.control_dt / stride
         tgt_b, tgt_h, vtgt_b, vtgt_h = self._user_targets(phase_now)
+        rand = self.rand
+        kp_u, kd_u, lim = s["kp"], s["kd"], s["user_torque_limit"]
+        step_key = None
+        if rand is not None:
+            if self._key is not None:
+                self._key, step_key = jax.random.split(self._key)
+            kp_u, kd_u = kp_u * float(rand.user_gain_scale), kd_u * float(rand.user_gain_scale)
+            lim = lim * float(rand.user_torque_scale)
+            action = np.asarray(action, np.float64)
+            line = self._action_line
+            self._action_line = R.push(line, action, np)
+            k_act = int(rand.action_delay)
+            action = line[k_act - 1] if k_act > 0 else action
         self._perturbation()
         qpos0, qvel0, act0 = d.qpos.copy(), d.qvel.copy(), d.act.copy()
         force0 = d.actuator_force.copy()
         v_before = self._tracked(d.qvel, velocity=True)
         d.ctrl[:] = 0.0
+        torque_scale = 1.0 if rand is None else rand.torque_scale
         if c.drive == "torque":
-            d.ctrl[self._exo_act] = np.clip(np.asarray(action, np.float64), -1.0, 1.0) * (c.torque_limit / c.model.exo_gear)
+            exo = np.clip(np.asarray(action, np.float64), -1.0, 1.0) * (c.torque_limit / c.model.exo_gear)
+            d.ctrl[self._exo_act] = exo * torque_scale
         else:
             offset, tau_ff = driver.split_action(np.asarray(action, np.float64), c, np)
-        lim = s["user_torque_limit"]
         with np.errstate(all="ignore"):
             for i in range(self.n_substeps):
                 if i % self._user_every == 0:  # the user's torque, held for update_dt
                     q_a, v_a = d.qpos[self._q_aff], d.qvel[self._v_aff]
                     q_o, v_o = d.qpos[self._q_oth], d.qvel[self._v_oth]
-                    u_a = np.clip(s["kp"] * (tgt_b - q_a) + s["kd"] * (vtgt_b - v_a), -lim, lim)
+                    u_a = np.clip(kp_u * (tgt_b - q_a) + kd_u * (vtgt_b - v_a), -lim, lim)
                     u_a = u_a + self._pert_torque + self._spasticity(v_a)
-                    u_o = np.clip(s["kp"] * (tgt_h - q_o) + s["kd"] * (vtgt_h - v_o), -lim, lim)
+                    u_o = np.clip(kp_u * (tgt_h - q_o) + kd_u * (vtgt_h - v_o), -lim, lim)
                 d.ctrl[self._user_aff] = u_a
                 d.ctrl[self._user_oth] = u_o
                 if c.drive == "impedance":
                     q_goal, v_goal = self._tracked_goal((k * self.n_substeps + i + 1) * self.physics_dt / stride)
                     q, v = self._tracked(d.qpos, velocity=False), self._tracked(d.qvel, velocity=True)
                     tau = driver.command(q, v, q_goal + offset, v_goal, tau_ff, self._drv_kp, self._drv_kd, c, np)
-                    d.ctrl[self._exo_act] = tau / c.model.exo_gear
+                    d.ctrl[self._exo_act] = tau / c.model.exo_gear * torque_scale
                 mujoco.mj_step(m, d)
         finite = bool(np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel)))
         k1 = k + 1
@@ -232,6 +308,10 @@ class NativeExoGaitEnv:
             reward = -c.w_tracking * c.failure_error_rad * sum(c.joint_weights) * len(self._sides) * (length - k)
         done = (not finite) or k1 >= length
         obs = self._observe(phase)
+        if rand is not None:  # what the controller sees, as in MJX
+            fresh = R.noisy(obs, self._sensor_noise(step_key), rand, self._noise_mq, self._noise_mv)
+            self._obs_line = R.push(self._obs_line, fresh, np)
+            obs = self._obs_line[int(rand.obs_delay)].copy()
         err = np.rad2deg(np.abs(goal - q))
         exo_applied = d.actuator_force[self._exo_act] * c.model.exo_gear
         user_applied = d.actuator_force[self._user_aff]
@@ -246,6 +326,13 @@ class NativeExoGaitEnv:
             metrics = {n: 0.0 for n in metrics}
         metrics["failure"] = 0.0 if finite else 1.0
         return obs, float(reward), bool(done), metrics
+
+    def tracked_truth(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """True angles (rad), velocities (rad/s) and goals (rad) of the tracked joints now (the
+        observation may be delayed and noisy under `env.randomize`)."""
+        stride = self.desired.stride_time[self.spec["desired_index"]]
+        goal = self._tracked_goal(self.step_count * self.control_dt / stride)[0]
+        return self._tracked(self.data.qpos, velocity=False), self._tracked(self.data.qvel, velocity=True), goal
 
     # ------------------------------------------------------------------ pieces
     def _goals(self, phase: float):
@@ -306,10 +393,11 @@ class NativeExoGaitEnv:
 
     def _perturbation(self) -> None:
         u = self.config.user
-        if u.perturbation_torque == 0.0:
+        peak = u.perturbation_torque if self.rand is None else float(self.rand.perturbation_torque)
+        if peak == 0.0:
             return
         start = self._pert_rng.uniform(size=3) < u.perturbation_rate * self.control_dt
-        size = self._pert_rng.uniform(-1.0, 1.0, size=3) * u.perturbation_torque
+        size = self._pert_rng.uniform(-1.0, 1.0, size=3) * peak
         n = max(1, int(round(u.perturbation_duration / self.control_dt)))
         new = start & (self._pert_left <= 0)
         self._pert_left = np.where(new, n, np.maximum(self._pert_left - 1, 0))
@@ -317,15 +405,14 @@ class NativeExoGaitEnv:
 
     def _spasticity(self, v: np.ndarray) -> np.ndarray:
         u = self.config.user
-        if u.spasticity_gain == 0.0:
+        gain = u.spasticity_gain if self.rand is None else float(self.rand.spasticity_gain)
+        if gain == 0.0:
             return np.zeros_like(v)
-        return -u.spasticity_gain * np.sign(v) * np.maximum(np.abs(v) - u.spasticity_threshold, 0.0)
+        return -gain * np.sign(v) * np.maximum(np.abs(v) - u.spasticity_threshold, 0.0)
 
 
 def reset_noise(key: Any, config: EnvConfig) -> tuple[np.ndarray, np.ndarray]:
     """The reset noise (rad (6,), rad/s (6,)) the MJX env draws from `key` in `reset_to`."""
-    import jax
-
     k_q, k_v, _ = jax.random.split(key, 3)
     nq = np.deg2rad(config.reset_noise_deg) * np.asarray(jax.random.uniform(k_q, (6,), minval=-1.0, maxval=1.0))
     nv = config.reset_vel_noise * np.asarray(jax.random.uniform(k_v, (6,), minval=-1.0, maxval=1.0))
