@@ -16,6 +16,7 @@ import pytest
 
 from exojax import cli, gait
 from exojax.eval import run as R
+from exojax.eval.rollout import SAFETY
 from exojax.sim.env_config import EnvConfig
 
 JOINTS = ("hip", "knee", "ankle")
@@ -34,6 +35,8 @@ class FakeResult:
             for k in ("exo_torque_{}_mean_abs", "exo_abs_work_{}_j", "exo_work_{}_j", "user_torque_{}_mean_abs",
                       "user_abs_work_{}_j", "user_work_{}_j"):
                 self.metrics[k.format(j)] = np.ones(n)
+            for name, _, _ in SAFETY:
+                self.metrics[f"{name}_{j}"] = np.ones(n)
         self.angle_deg = self.goal_deg = np.zeros((n, 2, 3))
 
     def episode_rows(self, rows: list[dict]) -> list[dict]:

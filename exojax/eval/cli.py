@@ -1,6 +1,6 @@
 """`exojax evaluate`: Stage 1 / Stage 2 tables and figures for a run or a baseline controller.
 
-    exojax evaluate DIR [--stage 1|2|all] [--patterns FOLDER] [--timing assigned|own]
+    exojax evaluate DIR [--stage 1|2|all|robust] [--patterns FOLDER] [--timing assigned|own]
                         [--controller policy|pd|computed-torque|oracle|zero] [--engine mjx|mujoco]
                         [--seed N] [--repetitions N] [--out PARENT] [--force]
     exojax evaluate --config experiments/default.toml --controller pd --out DIR [...]
@@ -10,6 +10,9 @@ DIR/eval/<controller>[-mujoco][-<patterns folder>]/ (PARENT/... with --out). The
 evaluates a baseline controller on an experiment's env without a trained run, into
 DIR/<controller>[...]/. A folder holding an evaluation with other settings is refused
 (--force replaces it); the result table and the Markdown path are printed at the end.
+`--stage robust` runs the robustness grid (`exojax.eval.robust`: Stage 1 patterns under latency,
+noise, mass, friction, torque, user strength, spasticity and perturbation conditions) into the
+same folder, as robust_*.
 """
 
 from __future__ import annotations
@@ -23,7 +26,8 @@ HELP = "evaluate a run or a baseline controller on the Stage 1 / 2 protocol (tab
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of `exojax evaluate`."""
     parser.add_argument("run_dir", nargs="?", type=Path, help="training run folder (config.toml, policy/)")
-    parser.add_argument("--stage", choices=("1", "2", "all"), default="all", help="protocol stage (default: all)")
+    parser.add_argument("--stage", choices=("1", "2", "all", "robust"), default="all",
+                        help="protocol stage (default: all); robust = the robustness grid on the Stage 1 patterns")
     parser.add_argument("--patterns", type=Path, default=None,
                         help="pattern folder (dataset format): replaces the unseen set in stage 2, the desired set in stage 1")
     parser.add_argument("--timing", choices=("assigned", "own"), default=None,
@@ -52,9 +56,11 @@ def run(args: argparse.Namespace) -> int:
     """Run the evaluation and print the overall MAE table and where the Markdown went."""
     from exojax.eval.run import evaluate, evaluate_run, format_summary, output_name
 
-    stages = (1, 2) if args.stage == "all" else (int(args.stage),)
     if args.repetitions is not None and args.repetitions < 1:
         raise ValueError(f"--repetitions {args.repetitions}: must be >= 1")
+    if args.stage == "robust":
+        return _run_robust(args)
+    stages = (1, 2) if args.stage == "all" else (int(args.stage),)
     if args.run_dir is not None:
         if args.config is not None:
             raise ValueError("give either a run folder DIR or --config, not both")
@@ -80,4 +86,37 @@ def run(args: argparse.Namespace) -> int:
                            unseen_set=cfg.eval.unseen_set, timing=args.timing, force=args.force,
                            header={"config": str(args.config) if args.config else "defaults"})
     print(format_summary(summary))
+    return 0
+
+
+def _run_robust(args: argparse.Namespace) -> int:
+    """`--stage robust`: the robustness grid of a run or of a baseline controller."""
+    from exojax.eval import robust
+    from exojax.eval.run import output_name
+
+    if args.patterns is not None or args.timing is not None:
+        raise ValueError("--stage robust runs the Stage 1 patterns: --patterns and --timing do not apply")
+    if args.run_dir is not None:
+        if args.config is not None:
+            raise ValueError("give either a run folder DIR or --config, not both")
+        summary = robust.evaluate_robust_run(args.run_dir, controller=args.controller or "policy", engine=args.engine,
+                                             seed=args.seed, repetitions=args.repetitions, force=args.force,
+                                             out=args.out)
+    else:
+        if args.out is None:
+            raise ValueError("without a run folder, give --out DIR (and optionally --config FILE)")
+        controller = args.controller or "pd"
+        if controller == "policy":
+            raise ValueError("--controller policy needs a run folder DIR (its policy/)")
+        from exojax.experiment import ExperimentConfig, load_experiment
+
+        if args.config is None and args.overrides:
+            raise ValueError("--set needs --config")
+        cfg = load_experiment(args.config, args.overrides) if args.config is not None else ExperimentConfig()
+        summary = robust.evaluate_robust(
+            cfg.env, args.out / output_name(controller, args.engine), controller=controller, engine=args.engine,
+            seed=cfg.eval.seed if args.seed is None else args.seed,
+            repetitions=robust.REPETITIONS if args.repetitions is None else args.repetitions,
+            header={"config": str(args.config) if args.config else "defaults"}, force=args.force)
+    print(robust.format_summary(summary))
     return 0

@@ -5,6 +5,7 @@
   class), one column per joint, a few desired scales (Figs 7, 11).
 - `boxplots`: per-episode MAE per joint grouped by speed class, baseline subject, desired
   scale or baseline scale (Figs 8-10, 12-13).
+- `robust`: MAE against level, one panel per condition of the robustness grid.
 """
 
 from __future__ import annotations
@@ -120,5 +121,37 @@ def boxplot(episodes: list[dict], key: str, out: Path, *, title: str, xlabel: st
     fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
+def robust(rows: list[dict], units: dict[str, str], out: Path, *, title: str) -> Path:
+    """MAE (mean ± SD over episodes) against level per joint, one panel per condition (rows of
+    robust_overall.csv, conditions in first-seen order; `units` labels each condition's axis)."""
+    plt = _plt()
+    conditions = list(dict.fromkeys(r["condition"] for r in rows))
+    cols = min(4, len(conditions))
+    n_rows = -(-len(conditions) // cols)
+    fig, axes = plt.subplots(n_rows, cols, figsize=(3.4 * cols, 2.7 * n_rows + 0.6), squeeze=False)
+    for k, cond in enumerate(conditions):
+        ax = axes[k // cols, k % cols]
+        for name in ("hip", "knee", "ankle"):
+            mine = [r for r in rows if r["condition"] == cond and r["joint"] == name]
+            x = np.asarray([float(r["level"]) for r in mine])
+            y = np.asarray([float(r["mae_deg_mean"]) for r in mine])
+            sd = np.asarray([float(r["mae_deg_sd"]) for r in mine])
+            ax.errorbar(x, y, yerr=sd, marker="o", ms=3, lw=1.2, capsize=2, label=name)
+        ax.set_title(cond, fontsize=9)
+        ax.set_xlabel(units.get(cond, ""), fontsize=8)
+        ax.grid(alpha=0.3)
+        ax.tick_params(labelsize=7)
+    for k in range(len(conditions), n_rows * cols):
+        axes[k // cols, k % cols].axis("off")
+    for r in range(n_rows):
+        axes[r, 0].set_ylabel("MAE, deg", fontsize=8)
+    axes[0, 0].legend(fontsize=7)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(out, dpi=100)
     plt.close(fig)
     return out

@@ -9,7 +9,8 @@
 - `stage{n}_by_speed.csv`, `_by_subject.csv` (baseline subject), `_by_scale.csv` (desired
   scale), `_by_baseline_scale.csv`: the same statistics per group,
 - `stage{n}_episodes.csv`: one row per episode (spec, MAE per joint, return, failure,
-  interaction metrics), `stage{n}.md`: every table in degrees, and PNG figures
+  interaction and safety metrics), `stage{n}_safety.csv`: the safety and interaction metrics
+  per joint (`tables.safety`), `stage{n}.md`: every table in degrees, and PNG figures
   (`stage{n}_tracking.png`, `stage{n}_box_{speed,subject,scale,baseline_scale}.png`,
   `training_reward.png` when DIR/metrics.csv exists).
 
@@ -49,6 +50,8 @@ GROUPS = (
     ("by_scale", "scale", "desired scale"),
     ("by_baseline_scale", "baseline_scale", "baseline scale"),
 )
+SAFETY_TITLE = ("Safety and interaction (per joint; means over episodes of each episode's peak |torque| N m, RMS "
+                "torque rate N m/s, peak |power| W, % of steps at the torque limit / a joint limit; user mean |torque| N m)")
 STAGE_TITLES = {1: "Stage 1 (seen patterns)", 2: "Stage 2 (unseen patterns)"}
 ENGINES = ("mjx", "mujoco")
 TIMINGS = ("assigned", "own")
@@ -137,11 +140,11 @@ def _assignment_markdown(rows: list[dict], timing: str) -> list[str]:
     return [tables.markdown(table, f"Pattern timing ({_timing_note(timing)})")]
 
 
-def settings_diff(old: dict[str, Any], new: dict[str, Any]) -> list[str]:
-    """The COMPARED settings that differ between two settings.json contents, as 'key: old -> new'."""
+def settings_diff(old: dict[str, Any], new: dict[str, Any], compared: tuple[str, ...] = COMPARED) -> list[str]:
+    """The `compared` settings that differ between two settings.json contents, as 'key: old -> new'."""
     new = json.loads(json.dumps(new))  # tuples -> lists, as read back
     diff = []
-    for k in COMPARED:
+    for k in compared:
         a = old.get(k, LEGACY.get(k))
         if k == "patterns" and a not in (None, "dataset sets"):
             a = str(Path(a).resolve())  # older files hold the path as typed
@@ -150,28 +153,34 @@ def settings_diff(old: dict[str, Any], new: dict[str, Any]) -> list[str]:
     return diff
 
 
-def _result_files(out_dir: Path) -> list[Path]:
+STAGE_FILES = ((SETTINGS, "training_reward.png"), ("stage1", "stage2"))  # (names, prefixes) of a stage evaluation
+
+
+def _result_files(out_dir: Path, files: tuple[tuple[str, ...], tuple[str, ...]] = STAGE_FILES) -> list[Path]:
     """The files an evaluation writes (and only those: a rerun never deletes anything else)."""
     if not out_dir.is_dir():
         return []
-    names = {SETTINGS, "training_reward.png"}
-    return sorted(f for f in out_dir.iterdir()
-                  if f.is_file() and (f.name in names or f.name.startswith(("stage1", "stage2"))))
+    names, prefixes = files
+    return sorted(f for f in out_dir.iterdir() if f.is_file() and (f.name in names or f.name.startswith(prefixes)))
 
 
-def check_output(out_dir: str | Path, settings: dict[str, Any], *, force: bool = False) -> list[Path]:
+def check_output(out_dir: str | Path, settings: dict[str, Any], *, force: bool = False, settings_name: str = SETTINGS,
+                 files: tuple[tuple[str, ...], tuple[str, ...]] = STAGE_FILES,
+                 compared: tuple[str, ...] = COMPARED) -> list[Path]:
     """Refuse (EvalFolderError) an `out_dir` holding an evaluation with other settings, unless `force`.
 
     Returns the earlier result files to replace (none for a new folder). Call before any compile.
+    `settings_name`, `files` and `compared`: another kind of evaluation sharing the folder (the
+    robustness grid, `exojax.eval.robust`), with its own files.
     """
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise EvalFolderError(f"{out_dir} exists and is not a folder")
-    old_files = _result_files(out_dir)
+    old_files = _result_files(out_dir, files)
     if force or not old_files:
         return old_files
     hint = "pass --force to replace it, or --out another folder"
-    path = out_dir / SETTINGS
+    path = out_dir / settings_name
     if not path.is_file():
         raise EvalFolderError(f"{out_dir} holds evaluation results without {SETTINGS} (interrupted, or written "
                               f"by an older exojax); refusing to mix results: {hint}")
@@ -179,7 +188,7 @@ def check_output(out_dir: str | Path, settings: dict[str, Any], *, force: bool =
         old = json.loads(path.read_text())
     except ValueError as err:
         raise EvalFolderError(f"{path}: not valid JSON ({err}); refusing to overwrite {out_dir}: {hint}") from None
-    diff = settings_diff(old, settings)
+    diff = settings_diff(old, settings, compared)
     if diff:
         raise EvalFolderError(f"{out_dir} already holds an evaluation with other settings ({'; '.join(diff)}); "
                               f"refusing to overwrite it: {hint}")
@@ -275,6 +284,9 @@ def write_stage(out_dir: Path, stage: int, protocol, result, *, header: dict[str
                               "Interaction (means over episodes: |torque| per step in N m, work per episode in J)"))
     share = float(np.mean([e["exo_share"] for e in episodes]))
     md += [f"Exo share of the affected leg's joint torque, sum|exo| / (sum|exo| + sum|user|): {share:.2f}", ""]
+    safety = tables.safety(episodes, result.joint_names)
+    tables.write_csv(out_dir / f"{p}_safety.csv", safety)
+    md.append(tables.markdown(safety, SAFETY_TITLE))
     figs = [figures.tracking(protocol.rows, result.angle_deg, result.goal_deg, out_dir / f"{p}_tracking.png",
                              title=f"{STAGE_TITLES[stage]}: desired vs tracked ({header['controller']})")]
     for suffix, key, label in GROUPS:

@@ -1,7 +1,8 @@
 """Tables shaped like the paper's: MAE per joint (degrees), mean and SD over episodes.
 
 Every table is a list of rows (dicts) written both as CSV and as Markdown. The SD is the
-sample standard deviation over episodes (ddof = 1; 0 for a single episode).
+sample standard deviation over episodes (ddof = 1; 0 for a single episode). `safety`: the
+exo's safety and interaction metrics per joint (`exojax.eval.rollout.SAFETY`).
 """
 
 from __future__ import annotations
@@ -28,6 +29,28 @@ def overall(episodes: Sequence[dict], joints: Sequence[str] = JOINTS) -> list[di
     for j in joints:
         m, s = _stats([e[f"mae_{j}_deg"] for e in episodes])
         rows.append({"joint": j, "mae_deg_mean": m, "mae_deg_sd": s, "episodes": len(episodes)})
+    return rows
+
+
+def safety(episodes: Sequence[dict], joints: Sequence[str] = JOINTS) -> list[dict]:
+    """One row per joint: per-episode safety metrics as means over episodes (peaks also as the
+    largest episode's), shares of steps in percent, and the user's mean |torque| (interaction)."""
+    rows = []
+    for j in joints:
+        col = lambda name: np.asarray([e[f"{name}_{j}"] for e in episodes], np.float64)  # noqa: E731
+        rows.append({
+            "joint": j,
+            "exo_torque_peak_nm_mean": float(col("exo_torque_peak").mean()),
+            "exo_torque_peak_nm_max": float(col("exo_torque_peak").max()),
+            "exo_torque_rate_rms_nm_s_mean": float(col("exo_torque_rate_rms").mean()),
+            "exo_power_peak_w_mean": float(col("exo_power_peak").mean()),
+            "exo_power_peak_w_max": float(col("exo_power_peak").max()),
+            "at_torque_limit_pct_mean": float(100.0 * col("at_torque_limit_share").mean()),
+            "at_joint_limit_pct_mean": float(100.0 * col("at_joint_limit_share").mean()),
+            "user_torque_abs_nm_mean": float(np.mean([e[f"user_torque_{j}_mean_abs"] for e in episodes]))
+            if f"user_torque_{j}_mean_abs" in episodes[0] else float("nan"),
+            "episodes": len(episodes),
+        })
     return rows
 
 
