@@ -200,11 +200,14 @@ def summary_rows(episodes: list[dict], where: dict[tuple[str, float], int], bloc
 
 
 def evaluate_robust(env_config: Any, out_dir: str | Path, *, controller: str = "pd", engine: str = "mjx",
-                    seed: int = 0, scales: tuple[float, ...] = SCALES, repetitions: int = REPETITIONS,
-                    conditions: tuple[Condition, ...] = CONDITIONS, policy_dir: str | Path | None = None,
+                    seed: int = 0, scales: tuple[float, ...] | None = None, repetitions: int = REPETITIONS,
+                    conditions: tuple[Condition, ...] | None = None, policy_dir: str | Path | None = None,
                     batch_size: int = 200, header: dict | None = None, force: bool = False,
                     stream: TextIO | None = None) -> dict:
-    """Run `controller` on the robustness grid for `env_config`; write the robust_* files to `out_dir`."""
+    """Run `controller` on the robustness grid for `env_config`; write the robust_* files to `out_dir`.
+
+    `scales` and `conditions` default to `SCALES` and `CONDITIONS`.
+    """
     from exojax import gait
     from exojax.eval import controllers as C
     from exojax.eval import figures
@@ -214,6 +217,8 @@ def evaluate_robust(env_config: Any, out_dir: str | Path, *, controller: str = "
     from exojax.sim.env import ExoGaitEnv
 
     log = stream if stream is not None else sys.stderr
+    scales = SCALES if scales is None else tuple(scales)
+    conditions = CONDITIONS if conditions is None else tuple(conditions)
     if engine != "mjx":
         raise ValueError(f"--stage robust runs on --engine mjx only (got {engine!r}): the grid is one batched program")
     if controller not in C.NAMES:
