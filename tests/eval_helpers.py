@@ -13,7 +13,8 @@ SMALL_SCALES = (0.5, 1.2)
 PD_POLICY_KP, PD_POLICY_KD = 2400.0, 10.0
 
 
-def write_pd_policy(folder: Path, layout: list[dict], torque_limit: float = 220.0) -> Path:
+def write_pd_policy(folder: Path, layout: list[dict], torque_limit: float = 220.0, kp: float = PD_POLICY_KP,
+                    kd: float = PD_POLICY_KD) -> Path:
     """An exported policy (manifest + actor.npz) whose relu-tanh MLP computes a saturating PD:
     action = tanh((kp * error - kd * velocity) / limit), through obs normalisation."""
     names = [e["name"] for e in layout]
@@ -24,8 +25,8 @@ def write_pd_policy(folder: Path, layout: list[dict], torque_limit: float = 220.
     # u_j = (kp e_j - kd v_j) / limit on raw obs; with x = (obs - mean) / std:
     w = np.zeros((n_obs, 3))
     for j, joint in enumerate(("hip_r", "knee_r", "ankle_r")):
-        w[names.index(f"{joint}.error"), j] = PD_POLICY_KP / torque_limit
-        w[names.index(f"{joint}.velocity"), j] = -PD_POLICY_KD / torque_limit
+        w[names.index(f"{joint}.error"), j] = kp / torque_limit
+        w[names.index(f"{joint}.velocity"), j] = -kd / torque_limit
     w_norm = w * std[:, None]  # acts on x
     b_norm = mean @ w
     k0 = np.concatenate([w_norm, -w_norm], axis=1)  # relu(u), relu(-u)
