@@ -1,4 +1,4 @@
-"""The `exojax` command line: one subcommand per module, imported only when used.
+"""The `exojax` command line: one subcommand per module; only the one that runs imports jax.
 
 Each subcommand module exposes `HELP` (one line), `add_arguments(parser)` and
 `run(args) -> int`. Modules keep jax imports inside `run`, so `exojax --help` is fast.
@@ -11,6 +11,7 @@ import importlib
 import sys
 
 from exojax import __version__
+from exojax.config import ConfigError
 from exojax.devices import configure_host_devices, quiet_mjx_import
 
 # name -> module implementing it.
@@ -19,6 +20,7 @@ COMMANDS: dict[str, str] = {
     "model": "exojax.sim.cli",
     "bench": "exojax.bench.cli",
     "evaluate": "exojax.eval.cli",
+    "render": "exojax.eval.render",
     "train": "exojax.pipeline.train",
     "export": "exojax.pipeline.export",
     "sweep": "exojax.pipeline.sweep",
@@ -27,15 +29,7 @@ COMMANDS: dict[str, str] = {
 
 
 def _available() -> dict[str, object]:
-    mods = {}
-    for name, modname in COMMANDS.items():
-        try:
-            mods[name] = importlib.import_module(modname)
-        except ModuleNotFoundError as err:  # an absent subcommand module must not break the rest
-            if err.name and modname.startswith(err.name):
-                continue
-            raise
-    return mods
+    return {name: importlib.import_module(modname) for name, modname in COMMANDS.items()}
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -58,7 +52,7 @@ def main(argv: list[str] | None = None) -> int:
         quiet_mjx_import()
     try:
         return int(args._run(args) or 0)
-    except (ValueError, FileNotFoundError, FileExistsError) as err:
+    except (ConfigError, FileNotFoundError, FileExistsError) as err:
         # Input errors are the user's to fix: say what and where, no traceback.
         print(f"exojax {args.command}: error: {err}", file=sys.stderr)
         return 2

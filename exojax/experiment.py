@@ -28,15 +28,14 @@ from typing import TYPE_CHECKING, Any, Literal, Sequence
 
 from exojax import __version__
 from exojax.config import ConfigError, apply_overrides, dump_toml, from_dict, load_toml, to_dict
+from exojax.eval.protocol import REPETITIONS, SCALES, STAGES
+from exojax.gait import JOINTS
 
 if TYPE_CHECKING:  # pragma: no cover
     from exojax.sim.env import ExoGaitEnv
     from exojax.sim.env_config import EnvConfig
 
 CONFIG_VERSION = 1
-# Stage 1 / 2 desired scales of the paper (0.5, 0.6, ..., 1.2); kept in step with
-# exojax.eval.protocol.SCALES (not imported: that module pulls in the gait package).
-PAPER_SCALES: tuple[float, ...] = tuple(round(0.5 + 0.1 * i, 1) for i in range(8))
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+-]*$")
 
 
@@ -61,14 +60,41 @@ class TrainConfig:
     # Progress display: a tqdm bar on a terminal, periodic lines otherwise ("auto").
     progress: Literal["auto", "bar", "lines", "none"] = "auto"
     # Which actor the exported policy is: the online actor, or the target actor (the
-    # Polyak average of the online one over the last ~1 / tau actor updates). Measured on
-    # default.toml's run (3 checkpoints, Stage 1 / 2): the target actor tracked better on
-    # hip and knee at every checkpoint, e.g. Stage 1 hip 0.54 vs 0.72 deg at the end.
+    # Polyak average of the online one over the last ~1 / tau actor updates, so it is less
+    # tied to the last updates' noise). The comparison: docs/results/README.md (Ablations,
+    # `online_actor`); experiments/checkpoint_eval.py measures both actors per checkpoint.
     export_actor: Literal["online", "target"] = "online"
+    # Also write every metrics.csv row as TensorBoard scalars in RUN/tensorboard/ (needs the
+    # optional tensorboardX: pip install 'exojax[tensorboard]'); metrics.csv stays the record.
+    tensorboard: bool = False
+    # Validation during training (0 = off). Every `eval_every` env steps (at the end of the first
+    # chunk that reaches each multiple, and at the end of training) the actor `export_actor`
+    # names runs a small fixed protocol: the validation set (eval.validation_set) with Stage 2's
+    # protocol and eval.seed, `eval_scales` x `eval_repetitions` episodes per pattern. Its MAE per
+    # joint goes to metrics.csv (val_mae_<joint>_deg) and val_curve.png; the training itself
+    # (its random streams, parameters and metrics) is the same as without it.
+    eval_every: int = 0
+    eval_scales: tuple[float, ...] = (0.6, 0.9, 1.2)
+    eval_repetitions: int = 1
+    # The exported policy: the actor at the end of training ("last"), or the one of the
+    # evaluation with the lowest mean validation MAE over the tracked joints ("best", kept in
+    # memory and in checkpoints, so no re-run is needed; needs eval_every > 0).
+    export: Literal["last", "best"] = "last"
 
     def __post_init__(self) -> None:
         if self.export_actor not in ("online", "target"):
             raise ValueError(f"train.export_actor = {self.export_actor!r}: must be online or target")
+        if self.export not in ("last", "best"):
+            raise ValueError(f"train.export = {self.export!r}: must be last or best")
+        if not self.eval_every >= 0:
+            raise ValueError(f"train.eval_every = {self.eval_every}: must be >= 0 (0 = no validation during training)")
+        if self.export == "best" and self.eval_every == 0:
+            raise ValueError("train.export = \"best\" needs train.eval_every > 0 (the best is chosen on the "
+                             "validation runs during training)")
+        if not self.eval_scales or any(not 0.0 < s <= 2.0 for s in self.eval_scales):
+            raise ValueError(f"train.eval_scales = {list(self.eval_scales)}: need at least one scale, each in (0, 2]")
+        if not self.eval_repetitions >= 1:
+            raise ValueError(f"train.eval_repetitions = {self.eval_repetitions}: must be >= 1")
         for name in ("num_env_steps", "chunk_iterations", "checkpoint_every", "keep_checkpoints"):
             v = getattr(self, name)
             if not v >= 1:
@@ -82,10 +108,13 @@ class EvalConfig:
     """The evaluation protocol of `exojax evaluate` (paper: 8 scales x 10 repetitions per pattern)."""
 
     seed: int = 0  # seeds the protocol's random baseline / user draws (same on every run)
-    repetitions: int = 10
-    scales: tuple[float, ...] = PAPER_SCALES
-    stages: tuple[int, ...] = (1, 2)
+    repetitions: int = REPETITIONS
+    scales: tuple[float, ...] = SCALES
+    # Stages of `exojax train --evaluate`: 1, 2 and "val" (the validation set, Stage 2's protocol).
+    stages: tuple[int | str, ...] = (1, 2)
     unseen_set: str = "unseen"  # Stage 2 patterns: a set name under datasets/ or a folder
+    # Patterns of the validation stage (choices are made on it and on Stage 1, never on Stage 2).
+    validation_set: str = "validation"
 
     def __post_init__(self) -> None:
         if not 0 <= self.seed < 2**32:
@@ -94,10 +123,13 @@ class EvalConfig:
             raise ValueError(f"eval.repetitions = {self.repetitions}: must be >= 1")
         if not self.scales or any(not 0.0 < s <= 2.0 for s in self.scales):
             raise ValueError(f"eval.scales = {list(self.scales)}: need at least one scale, each in (0, 2]")
-        if not self.stages or any(s not in (1, 2) for s in self.stages) or len(set(self.stages)) != len(self.stages):
-            raise ValueError(f"eval.stages = {list(self.stages)}: must be distinct entries of 1, 2")
+        if (not self.stages or any(isinstance(s, bool) or s not in STAGES for s in self.stages)
+                or len(set(self.stages)) != len(self.stages)):
+            raise ValueError(f"eval.stages = {list(self.stages)}: must be distinct entries of 1, 2, \"val\"")
         if not self.unseen_set:
             raise ValueError("eval.unseen_set must not be empty")
+        if not self.validation_set:
+            raise ValueError("eval.validation_set must not be empty")
 
 
 def _env_config_type() -> type:
@@ -237,7 +269,7 @@ def make_env(env_cfg: "EnvConfig") -> "ExoGaitEnv":
 def action_names(env_cfg: "EnvConfig") -> list[str]:
     """Names of the policy's actions, in action order: exo_<joint>_<side> (affected side first); on the
     impedance drive with a suffix per driver input: all `.offset` then all `.torque` entries."""
-    names = [f"exo_{j}_{s}" for s in env_cfg.actuated_sides for j in ("hip", "knee", "ankle")]
+    names = [f"exo_{j}_{s}" for s in env_cfg.actuated_sides for j in JOINTS]
     if env_cfg.drive == "torque":
         return names
     kinds = env_cfg.driver.action.split("+")
@@ -261,7 +293,7 @@ def action_scales(env_cfg: "EnvConfig") -> tuple[list[float], str]:
 
 def tracked_joints(env_cfg: "EnvConfig") -> list[str]:
     """Names of the tracked joints in the env's metrics: hip, knee, ankle (+ `<joint>_other`)."""
-    names = ["hip", "knee", "ankle"]
+    names = list(JOINTS)
     if env_cfg.actuated == "both":
-        names += [f"{j}_other" for j in ("hip", "knee", "ankle")]
+        names += [f"{j}_other" for j in JOINTS]
     return names

@@ -16,10 +16,11 @@ import csv
 import json
 from pathlib import Path
 
+from exojax.gait import JOINTS
+
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "docs" / "results"
 BEGIN, END = "<!-- results:begin -->", "<!-- results:end -->"
-JOINTS = ("hip", "knee", "ankle")
 
 # (label, folder under docs/results) in table order
 ENTRIES = (
@@ -45,7 +46,8 @@ ABLATIONS = (
     ("+ 128 individual training curves (`desired_trials`), half the episodes", "ablations/desired_trials"),
     ("continued to 2 M env steps (resumed from the 1 M run)", "ablations/steps_2m"),
     ("+ residual on the PD prior (`[env.residual]`, scale 0.5)", "ablations/residual_pd"),
-    ("200 Hz control (`control_dt` 0.005, gamma 0.995, preview 2/4/8 steps: same horizons in s)", "ablations/control_200hz"),
+    ("200 Hz control (`control_dt` 0.005, gamma 0.995, preview 2/4/8 steps: same horizons in s)",
+     "ablations/control_200hz"),
     ("ankle reward weight 2 (`env.joint_weights` 1 / 1 / 2)", "ablations/ankle_weight2"),
     ("exploration noise sigma 0.1 (`agent.noise_sigma`, paper 0.3)", "ablations/noise_sigma01"),
     ("+ residual on a soft PD prior at the ankle alone (kp 600, kd 5, ankle scale 0.5; hip / knee plain)",
@@ -86,7 +88,10 @@ def stage_table(stage: int) -> list[str]:
         if row is not None:
             lines.append(f"| {label} | {row['hip']} | {row['knee']} | {row['ankle']} | {row['episodes']} |")
     p = PAPER[stage]
-    fmt = lambda v: "n/a" if v is None else f"{v:.2f}"
+
+    def fmt(v: float | None) -> str:
+        return "n/a" if v is None else f"{v:.2f}"
+
     lines.append(f"| Rose et al. 2021, their OpenSim simulator (text) | {fmt(p['hip'])} | {fmt(p['knee'])} | "
                  f"{fmt(p['ankle'])} | 400 |")
     return lines
@@ -163,6 +168,16 @@ DRIVE_ROWS = (
     ("impedance", "computed torque at physics rate", ("driver/computed-torque",)),
     ("impedance", "oracle: computed torque that knows the user's torque", ("driver/oracle",)),
     ("impedance", "DDPG, setpoint offsets +-0.5 deg (300 k env steps), seeds 0-2", ("driver/ddpg/members/*",)),
+    ("impedance", "DDPG, setpoint offsets +-0.5 deg through the expo curve e = 0.8 (300 k env steps), seeds 0-2",
+     ("driver/ddpg_expo08/members/*",)),
+)
+# What the policy commands on the driver (`env.driver.offset_range_deg`, `action_expo`; summary only).
+DRIVER_ACTION_ROWS = (
+    ("impedance", "PD driver, zero action (`pd`)", ("driver/pd",)),
+    ("impedance", "DDPG, offsets +-0.5 deg, linear", ("driver/ddpg/members/*",)),
+    ("impedance", "DDPG, offsets +-0.5 / 0.5 / 0.1 deg (hip / knee / ankle), linear",
+     ("driver/ddpg_ankle01/members/*",)),
+    ("impedance", "DDPG, offsets +-0.5 deg, expo 0.8", ("driver/ddpg_expo08/members/*",)),
 )
 # The driver with its damping in the actuator (`env.driver.damping = "implicit"`): MJX keeps that
 # damping implicit even while the motor saturates, native MuJoCo does not (summary only).
@@ -181,19 +196,19 @@ def _seed_folders(patterns: tuple[str, ...]) -> list[Path]:
 
 
 def drive_table(rows: tuple = DRIVE_ROWS, paper: bool = True) -> list[str]:
-    """Stage 1 and Stage 2 mean MAE per joint of every controller on both drives (seeds: mean ± SD)."""
+    """Stage 1, validation and Stage 2 mean MAE per joint of every controller on both drives (seeds: mean ± SD)."""
     import statistics
 
-    lines = ["| drive | controller | seeds | Stage 1 hip / knee / ankle | Stage 2 hip / knee / ankle |",
-             "|---|---|---|---|---|"]
+    lines = ["| drive | controller | seeds | Stage 1 hip / knee / ankle | validation hip / knee / ankle "
+             "| Stage 2 hip / knee / ankle |", "|---|---|---|---|---|---|"]
     for drive, label, patterns in rows:
         folders = _seed_folders(patterns)
         if not folders:
             continue
         cells = []
-        for stage in (1, 2):
-            vals = [{r["joint"]: float(r["mae_deg_mean"]) for r in _read(f / f"stage{stage}_overall.csv")}
-                    for f in folders if (f / f"stage{stage}_overall.csv").is_file()]
+        for prefix in ("stage1", "val", "stage2"):
+            vals = [{r["joint"]: float(r["mae_deg_mean"]) for r in _read(f / f"{prefix}_overall.csv")}
+                    for f in folders if (f / f"{prefix}_overall.csv").is_file()]
             if len(vals) != len(folders):
                 cells.append("n/a")
             elif len(vals) == 1:
@@ -202,13 +217,13 @@ def drive_table(rows: tuple = DRIVE_ROWS, paper: bool = True) -> list[str]:
                 cells.append(" / ".join(f"{statistics.mean(v[j] for v in vals):.2f} ± "
                                         f"{statistics.stdev(v[j] for v in vals):.2f}" for j in JOINTS))
         n = str(len(folders)) if len(folders) > 1 else "-"
-        lines.append(f"| {drive} | {label} | {n} | {cells[0]} | {cells[1]} |")
+        lines.append(f"| {drive} | {label} | {n} | {cells[0]} | {cells[1]} | {cells[2]} |")
     if len(lines) == 2:
         return []
     if not paper:
         return lines
     p1, p2 = (" / ".join("n/a" if PAPER[s][j] is None else f"{PAPER[s][j]:.2f}" for j in JOINTS) for s in (1, 2))
-    lines.append(f"| torque | Rose et al. 2021, their OpenSim simulator (text) | - | {p1} | {p2} |")
+    lines.append(f"| torque | Rose et al. 2021, their OpenSim simulator (text) | - | {p1} | n/a | {p2} |")
     return lines
 
 
@@ -216,7 +231,9 @@ def readme_block() -> str:
     """The README's results: the drive table alone, with a pointer to the full summary."""
     intro = ("Mean absolute tracking error of the affected leg (degrees; mean over episodes, for DDPG mean ± SD "
              "over seeds of each seed's mean), deterministic controllers, the paper's Stage 1 / Stage 2 protocol on "
-             "our simulator. Made by `python experiments/make_results.py --readme` from `docs/results/`; every "
+             "our simulator, and the validation set (Stage 2's protocol on sources in neither stage) on which "
+             "every option is chosen; Stage 2 is the test set. Made by `python experiments/make_results.py --readme` "
+             "from `docs/results/`; every "
              "table (ensembles, seeds, ablations, per speed class, training cost) is in "
              "[docs/results/summary.md](docs/results/summary.md).")
     return "\n".join([intro, ""] + drive_table()) + "\n"
@@ -260,6 +277,11 @@ def build() -> str:
         out += ["The exo's drive (`env.drive`; `docs/results/driver/`): the policy commanding torques held for "
                 "10 ms, or setpoint offsets of a PD driver that runs every 1 ms physics step. Mean MAE, deg; "
                 "DDPG as mean ± SD over seeds:", ""] + drives + [""]
+    actions = drive_table(DRIVER_ACTION_ROWS, paper=False)
+    if actions:
+        out += ["What the policy commands on the driver (1 ms physics steps, 300 k env steps, seeds 0-2; "
+                "`docs/results/driver/`): setpoint offsets per joint, through a linear map or the expo curve "
+                "(1 - e) a + e a^3, whose slope near zero is 1 - e:", ""] + actions + [""]
     implicit = drive_table(IMPLICIT_ROWS, paper=False)
     if implicit:
         out += ["The driver with its damping inside the exo actuator (`env.driver.damping = \"implicit\"`, "
@@ -277,7 +299,8 @@ def build() -> str:
             out += [intro, ""] + seeds + [""]
     ablations = ablation_table()
     if ablations:
-        out += ["Ablations of the with-phase default (mean MAE, deg; `docs/results/ablations/`):", ""] + ablations + [""]
+        out += ["Ablations of the with-phase default (mean MAE, deg; `docs/results/ablations/`):", "",
+                *ablations, ""]
     info = run_info_lines()
     if info:
         out += ["Training cost:", ""] + info + [""]

@@ -17,9 +17,8 @@ import pytest
 from exojax import cli, gait
 from exojax.eval import run as R
 from exojax.eval.rollout import SAFETY
+from exojax.gait import JOINTS
 from exojax.sim.env_config import EnvConfig
-
-JOINTS = ("hip", "knee", "ankle")
 
 
 class FakeResult:
@@ -132,12 +131,25 @@ def test_other_settings_are_refused_before_any_rollout(tmp_path: Path, stub):
     _eval(out)
     before = {f.name: f.read_bytes() for f in out.iterdir()}
     for kw, named in (({"repetitions": 2}, "repetitions: 1 -> 2"), ({"seed": 3}, "seed: 0 -> 3"),
-                      ({"timing": "own"}, "timing: 'assigned' -> 'own'"), ({"stages": (1, 2)}, "stages")):
+                      ({"timing": "own"}, "timing: 'assigned' -> 'own'"), ({"stages": (1, 2), "seed": 1}, "seed")):
         with pytest.raises(R.EvalFolderError, match="--force") as info:
             _eval(out, **kw)
         assert named in str(info.value) and str(out) in str(info.value)
     assert len(stub) == 1
     assert {f.name: f.read_bytes() for f in out.iterdir()} == before
+
+
+def test_another_stage_with_the_same_settings_is_added_beside_the_others(tmp_path: Path, stub):
+    out = tmp_path / "out"
+    _eval(out)  # stage 2
+    stage2 = {f.name: f.read_bytes() for f in out.glob("stage2*")}
+    assignment = json.loads((out / "settings.json").read_text())["stage2_assignment"]
+    _eval(out, stages=(1, "val"))
+    assert {f.name: f.read_bytes() for f in out.glob("stage2*")} == stage2  # kept, not rerun
+    assert (out / "stage1.md").is_file() and (out / "val.md").is_file()
+    settings = json.loads((out / "settings.json").read_text())
+    assert settings["stages"] == [1, 2, "val"] and settings["stage2_assignment"] == assignment
+    assert settings["val_assignment"]
 
 
 def test_same_base_name_in_two_folders_is_refused(tmp_path: Path, mine: Path, stub):
@@ -263,3 +275,50 @@ def test_a_run_folder_can_be_evaluated_into_another_out(tmp_path: Path, stub, ca
     assert cli.main([*args, "--out", str(tmp_path / "elsewhere")]) == 0
     assert (tmp_path / "elsewhere" / "zero-mujoco" / "stage1.md").is_file() and not (run / "eval").exists()
     assert str(tmp_path / "elsewhere" / "zero-mujoco" / "stage1.md") in capsys.readouterr().out
+
+
+def test_validation_stage_runs_stage2s_protocol_on_the_validation_set(tmp_path: Path, stub, capsys):
+    out = tmp_path / "out"
+    summary, log = _eval(out, stages=(2, "val"))
+    assert [len(c["patterns"]) for c in stub] == [14, 8]
+    validation, desired = gait.load_set("validation"), gait.load_set("desired")
+    assert [p.name for p in stub[1]["patterns"]] == validation.names
+    class_time = {p.speed_class: p.stride_time_s for p in desired if p.statistic == "mean"}
+    assert all(p.stride_time_s == class_time[p.speed_class] for p in stub[1]["patterns"])  # Stage 2's timing
+    assert {p.speed_class for p in stub[1]["patterns"]} == set(class_time)
+    assert "stage val timing: assigned" in log and "scone_norm_natural -> " in log
+    for name in ("overall", "by_speed", "by_subject", "by_scale", "by_baseline_scale", "episodes"):
+        assert (out / f"val_{name}.csv").is_file(), name
+    md = (out / "val.md").read_text()
+    assert md.startswith("# Validation (sources in neither Stage 1 nor Stage 2)") and "### Pattern timing" in md
+    settings = json.loads((out / "settings.json").read_text())
+    assert settings["stages"] == [2, "val"] and settings["validation_set"] == "validation"
+    assert [r["pattern"] for r in settings["val_assignment"]] == validation.names
+    assert len(settings["stage2_assignment"]) == 14
+    assert set(summary["stages"]) == {2, "val"} and summary["stages"]["val"]["episodes"] == 8
+    # the same folder with only stage 2 again: other settings, refused; --force leaves no val_* behind
+    _eval(out, stages=(2,))  # the same settings: stage 2 rerun, the validation tables kept
+    assert (out / "val.md").is_file() and json.loads((out / "settings.json").read_text())["stages"] == [2, "val"]
+    _eval(out, stages=(2,), force=True)
+    assert not list(out.glob("val*")) and (out / "stage2.md").is_file()
+    # the CLI: --stage val, and lists
+    args = ["evaluate", "--out", str(tmp_path / "cli"), "--controller", "zero", "--engine", "mujoco", "--repetitions",
+            "1"]
+    assert cli.main([*args, "--stage", "1,val"]) == 0
+    assert f"stage val: {tmp_path / 'cli' / 'zero-mujoco' / 'val.md'}" in capsys.readouterr().out
+    assert cli.main([*args, "--stage", "3"]) == 2
+    assert "--stage '3'" in capsys.readouterr().err
+
+
+def test_validation_stage_refuses_a_patterns_folder_and_reads_older_settings(tmp_path: Path, mine: Path, stub):
+    with pytest.raises(ValueError, match="validation stage always runs the configured validation set"):
+        _eval(tmp_path / "refused", stages=("val",), patterns=mine)
+    assert not stub and not (tmp_path / "refused").exists()
+    out = tmp_path / "out"
+    _eval(out)
+    settings = json.loads((out / "settings.json").read_text())
+    del settings["validation_set"]  # written before the validation stage existed: the shipped set
+    (out / "settings.json").write_text(json.dumps(settings))
+    _eval(out)
+    with pytest.raises(R.EvalFolderError, match="validation_set"):
+        _eval(out, validation_set=str(mine))

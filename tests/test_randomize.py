@@ -72,7 +72,8 @@ def test_draws_cover_the_ranges_and_numpy_gives_the_same_numbers():
     n_bodies, n_act = 7, 3
     u = jax.vmap(lambda k: R.uniforms(k, n_bodies, n_act))(jax.random.split(jax.random.PRNGKey(0), 400))
     draws = jax.vmap(lambda x: R.draw(x, cfg, n_bodies, n_act, jnp))(u)
-    for field, (lo, hi), unit in (("mass_scale", WIDE.mass_scale_range, 1.0), ("torque_scale", WIDE.torque_scale_range, 1.0),
+    for field, (lo, hi), unit in (("mass_scale", WIDE.mass_scale_range, 1.0),
+                                  ("torque_scale", WIDE.torque_scale_range, 1.0),
                                   ("damping_scale", WIDE.damping_scale_range, 1.0),
                                   ("angle_noise", WIDE.angle_noise_deg_range, np.pi / 180)):
         x = np.asarray(getattr(draws, field)) / unit
@@ -362,7 +363,7 @@ def test_native_twin_reproduces_a_randomised_mjx_episode(tmp_path):
     keys = episode_keys(7, int(keep.max()) + 1)[keep]
     joints = ("hip", "knee", "ankle")
     for i in range(n):
-        spec = jax.tree_util.tree_map(lambda x: x[i], specs)
+        spec = jax.tree_util.tree_map(lambda x, i=i: x[i], specs)
         obs = native.reset_to(spec, *reset_noise(keys[i], cfg), key=keys[i])
         ang = [np.rad2deg(native.tracked_truth()[0])]
         err = []

@@ -1,6 +1,6 @@
 """`exojax evaluate`: Stage 1 / Stage 2 tables and figures for a run or a baseline controller.
 
-    exojax evaluate DIR [--stage 1|2|all|robust] [--patterns FOLDER] [--timing assigned|own]
+    exojax evaluate DIR [--stage 1|2|val|all|1,val...|robust] [--patterns FOLDER] [--timing assigned|own]
                         [--controller policy|pd|computed-torque|oracle|zero] [--engine mjx|mujoco]
                         [--seed N] [--repetitions N] [--out PARENT] [--force]
     exojax evaluate --config experiments/default.toml --controller pd --out DIR [...]
@@ -8,7 +8,9 @@
 The first form evaluates a training run (DIR/config.toml, DIR/policy/) into
 DIR/eval/<controller>[-mujoco][-<patterns folder>]/ (PARENT/... with --out). The second
 evaluates a baseline controller on an experiment's env without a trained run, into
-DIR/<controller>[...]/. A folder holding an evaluation with other settings is refused
+DIR/<controller>[...]/. `--stage val` runs the validation set (sources in neither Stage 1 nor
+Stage 2) with Stage 2's protocol: choose options and checkpoints on it and on Stage 1, never on
+Stage 2. A folder holding an evaluation with other settings is refused
 (--force replaces it); the result table and the Markdown path are printed at the end.
 `--stage robust` runs the robustness grid (`exojax.eval.robust`: Stage 1 patterns under latency,
 noise, mass, friction, torque, user strength, spasticity and perturbation conditions) into the
@@ -20,19 +22,24 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from exojax.config import ConfigError
+
 HELP = "evaluate a run or a baseline controller on the Stage 1 / 2 protocol (tables, figures)"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of `exojax evaluate`."""
     parser.add_argument("run_dir", nargs="?", type=Path, help="training run folder (config.toml, policy/)")
-    parser.add_argument("--stage", choices=("1", "2", "all", "robust"), default="all",
-                        help="protocol stage (default: all); robust = the robustness grid on the Stage 1 patterns")
+    parser.add_argument("--stage", default="all",
+                        help="protocol stage: 1, 2, val (the validation set, Stage 2's protocol), a comma-separated "
+                             "list such as 1,val, or all = 1,2 (default: all); robust = the robustness grid on the "
+                             "Stage 1 patterns (exojax.eval.robust)")
     parser.add_argument("--patterns", type=Path, default=None,
-                        help="pattern folder (dataset format): replaces the unseen set in stage 2, the desired set in stage 1")
+                        help="pattern folder (dataset format): replaces the unseen set in stage 2, the desired set in "
+                             "stage 1")
     parser.add_argument("--timing", choices=("assigned", "own"), default=None,
-                        help="stage 2 stride times: assigned = the paper's protocol, each pattern assigned to a "
-                             "speed class by rank of its stride time and run at that class's stride time; own = "
+                        help="stage 2 (and val) stride times: assigned = the paper's protocol, each pattern assigned "
+                             "to a speed class by rank of its stride time and run at that class's stride time; own = "
                              "each pattern at its own stride time and speed class (default: assigned for the "
                              "shipped unseen set, own for a --patterns folder); the assignment is printed and "
                              "written to settings.json and stage2.md")
@@ -54,36 +61,38 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the evaluation and print the overall MAE table and where the Markdown went."""
+    from exojax.eval.protocol import parse_stages
     from exojax.eval.run import evaluate, evaluate_run, format_summary, output_name
 
     if args.repetitions is not None and args.repetitions < 1:
-        raise ValueError(f"--repetitions {args.repetitions}: must be >= 1")
+        raise ConfigError(f"--repetitions {args.repetitions}: must be >= 1")
     if args.stage == "robust":
         return _run_robust(args)
-    stages = (1, 2) if args.stage == "all" else (int(args.stage),)
+    stages = parse_stages(args.stage, option="--stage")
     if args.run_dir is not None:
         if args.config is not None:
-            raise ValueError("give either a run folder DIR or --config, not both")
+            raise ConfigError("give either a run folder DIR or --config, not both")
         summary = evaluate_run(args.run_dir, stages=stages, controller=args.controller or "policy",
                                engine=args.engine, patterns=args.patterns, seed=args.seed,
                                repetitions=args.repetitions, timing=args.timing, force=args.force, out=args.out)
     else:
         if args.out is None:
-            raise ValueError("without a run folder, give --out DIR (and optionally --config FILE)")
+            raise ConfigError("without a run folder, give --out DIR (and optionally --config FILE)")
         controller = args.controller or "pd"
         if controller == "policy":
-            raise ValueError("--controller policy needs a run folder DIR (its policy/)")
+            raise ConfigError("--controller policy needs a run folder DIR (its policy/)")
         from exojax.experiment import ExperimentConfig, load_experiment
 
         cfg = load_experiment(args.config, args.overrides) if args.config is not None else ExperimentConfig()
         if args.config is None and args.overrides:
-            raise ValueError("--set needs --config")
+            raise ConfigError("--set needs --config")
         out = args.out / output_name(controller, args.engine, args.patterns)
         summary = evaluate(cfg.env, out, stages=stages, controller=controller, engine=args.engine,
                            patterns=args.patterns, seed=cfg.eval.seed if args.seed is None else args.seed,
                            scales=cfg.eval.scales,
                            repetitions=cfg.eval.repetitions if args.repetitions is None else args.repetitions,
-                           unseen_set=cfg.eval.unseen_set, timing=args.timing, force=args.force,
+                           unseen_set=cfg.eval.unseen_set, validation_set=cfg.eval.validation_set,
+                           timing=args.timing, force=args.force,
                            header={"config": str(args.config) if args.config else "defaults"})
     print(format_summary(summary))
     return 0
@@ -95,23 +104,23 @@ def _run_robust(args: argparse.Namespace) -> int:
     from exojax.eval.run import output_name
 
     if args.patterns is not None or args.timing is not None:
-        raise ValueError("--stage robust runs the Stage 1 patterns: --patterns and --timing do not apply")
+        raise ConfigError("--stage robust runs the Stage 1 patterns: --patterns and --timing do not apply")
     if args.run_dir is not None:
         if args.config is not None:
-            raise ValueError("give either a run folder DIR or --config, not both")
+            raise ConfigError("give either a run folder DIR or --config, not both")
         summary = robust.evaluate_robust_run(args.run_dir, controller=args.controller or "policy", engine=args.engine,
                                              seed=args.seed, repetitions=args.repetitions, force=args.force,
                                              out=args.out)
     else:
         if args.out is None:
-            raise ValueError("without a run folder, give --out DIR (and optionally --config FILE)")
+            raise ConfigError("without a run folder, give --out DIR (and optionally --config FILE)")
         controller = args.controller or "pd"
         if controller == "policy":
-            raise ValueError("--controller policy needs a run folder DIR (its policy/)")
+            raise ConfigError("--controller policy needs a run folder DIR (its policy/)")
         from exojax.experiment import ExperimentConfig, load_experiment
 
         if args.config is None and args.overrides:
-            raise ValueError("--set needs --config")
+            raise ConfigError("--set needs --config")
         cfg = load_experiment(args.config, args.overrides) if args.config is not None else ExperimentConfig()
         summary = robust.evaluate_robust(
             cfg.env, args.out / output_name(controller, args.engine), controller=controller, engine=args.engine,

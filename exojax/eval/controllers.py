@@ -35,6 +35,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from exojax import policy as np_policy
+from exojax.config import ConfigError
 from exojax.eval.desired import desired_state
 from exojax.sim import driver, env_config
 from exojax.sim.observation import feature_indices
@@ -126,7 +127,8 @@ def computed_torque(env, wn=CT_WN, zeta=CT_ZETA, *, lookahead: float = CT_LOOKAH
     v_idx = jnp.asarray(np.concatenate([env.model.qvel_joint[s] for s in sides]))
     dt = float(env.dt)
     wn_a = _per_action(env, wn)
-    params = {"kp": wn_a**2, "kd": 2.0 * _per_action(env, zeta) * wn_a, "lookahead": jnp.asarray(lookahead, jnp.float32)}
+    params = {"kp": wn_a**2, "kd": 2.0 * _per_action(env, zeta) * wn_a,
+              "lookahead": jnp.asarray(lookahead, jnp.float32)}
 
     def fn(params, obs, state):
         d = state.pipeline_state
@@ -196,23 +198,39 @@ def actor_forward(params: dict, obs: jax.Array) -> jax.Array:
     return action
 
 
+def policy_fn(params: dict, obs: jax.Array, state: Any) -> jax.Array:
+    """The `policy` controller's function (params from `policy_params` / `policy_of`)."""
+    return actor_forward(params, obs)
+
+
+def _check_policy(env, pol: np_policy.Policy | np_policy.Ensemble, where: str) -> None:
+    if pol.obs_size != env.observation_size or pol.action_size != env.action_size:
+        raise ConfigError(f"{where}: policy maps {pol.obs_size} -> {pol.action_size}, the env has "
+                          f"{env.observation_size} observations and {env.action_size} actions")
+    layout = pol.observation_layout
+    if layout is not None and [e["name"] for e in layout] != [e["name"] for e in env.observation_layout]:
+        raise ConfigError(f"{where}/manifest.json: observation_layout differs from the env's layout")
+
+
 def policy(env, folder: str | Path) -> Controller:
     """The exported policy in `folder`, checked against the env's observation layout."""
     params, pol = policy_params(folder)
-    if pol.obs_size != env.observation_size or pol.action_size != env.action_size:
-        raise ValueError(f"{folder}: policy maps {pol.obs_size} -> {pol.action_size}, the env has "
-                         f"{env.observation_size} observations and {env.action_size} actions")
-    layout = pol.observation_layout
-    if layout is not None and [e["name"] for e in layout] != [e["name"] for e in env.observation_layout]:
-        raise ValueError(f"{folder}/manifest.json: observation_layout differs from the env's layout")
-    return Controller("policy", lambda p, obs, state: actor_forward(p, obs), params)
+    _check_policy(env, pol, str(folder))
+    return Controller("policy", policy_fn, params)
+
+
+def policy_of(env, pol: np_policy.Policy, where: str = "policy") -> Controller:
+    """The `policy` controller of a policy held in memory (`exojax.policy.Policy(manifest, arrays)`,
+    e.g. the actor of a training run between chunks), checked as `policy` checks a folder."""
+    _check_policy(env, pol, where)
+    return Controller("policy", policy_fn, _member_params(pol))
 
 
 def env_config_for(name: str, config: env_config.EnvConfig) -> env_config.EnvConfig:
     """The env a controller is evaluated on: the run's, except zero (torque drive, the user alone)
     and the physics-rate baselines (the impedance driver's feedback set to the controller)."""
     if name not in NAMES:
-        raise ValueError(f"controller {name!r}: must be one of {', '.join(NAMES)}")
+        raise ConfigError(f"controller {name!r}: must be one of {', '.join(NAMES)}")
     if name == "zero":
         return dataclasses.replace(config, drive="torque")
     if name == "oracle" or (name in ("pd", "computed-torque") and config.drive == "impedance"):
@@ -229,12 +247,12 @@ def make(name: str, env, *, policy_dir: str | Path | None = None) -> Controller:
     if name in ("pd", "computed-torque", "oracle") and env.config.drive == "impedance":
         feedback = env.config.driver.feedback
         if feedback != name:
-            raise ValueError(f"controller {name!r} on the impedance drive needs env.driver.feedback = "
-                             f"{name!r}, the env has {feedback!r} (use env_config_for)")
+            raise ConfigError(f"controller {name!r} on the impedance drive needs env.driver.feedback = "
+                              f"{name!r}, the env has {feedback!r} (use env_config_for)")
         n = env.action_size
         return Controller(name, lambda params, obs, state: jnp.zeros((n,), obs.dtype), {})
     if name == "oracle":
-        raise ValueError("controller 'oracle' runs on the impedance drive only (build its env with env_config_for)")
+        raise ConfigError("controller 'oracle' runs on the impedance drive only (build its env with env_config_for)")
     if name == "zero":
         return zero(env)
     if name == "pd":
@@ -243,6 +261,6 @@ def make(name: str, env, *, policy_dir: str | Path | None = None) -> Controller:
         return computed_torque(env)
     if name == "policy":
         if policy_dir is None:
-            raise ValueError("controller 'policy' needs a policy folder (DIR/policy)")
+            raise ConfigError("controller 'policy' needs a policy folder (DIR/policy)")
         return policy(env, policy_dir)
-    raise ValueError(f"controller {name!r}: must be one of {', '.join(NAMES)}")
+    raise ConfigError(f"controller {name!r}: must be one of {', '.join(NAMES)}")

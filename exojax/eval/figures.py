@@ -1,6 +1,8 @@
 """PNG figures of an evaluation (matplotlib, Agg backend), in the spirit of the paper's Figs 6-13.
 
-- `training_reward`: mean episode return per chunk over training (from DIR/metrics.csv).
+- `training_reward`: mean episode return and MAE per joint per chunk over training (DIR/metrics.csv).
+- `validation_curve`: validation MAE per joint during training (`train.eval_every`), against
+  env steps and against training wall time.
 - `tracking`: desired vs tracked angle over the gait cycle, one row per pattern (speed
   class), one column per joint, a few desired scales (Figs 7, 11).
 - `boxplots`: per-episode MAE per joint grouped by speed class, baseline subject, desired
@@ -12,9 +14,12 @@ from __future__ import annotations
 
 import csv
 import math
+import re
 from pathlib import Path
 
 import numpy as np
+
+from exojax.gait import JOINTS
 
 JOINT_TITLES = {"hip": "hip flexion", "knee": "knee flexion", "ankle": "ankle dorsiflexion"}
 
@@ -28,8 +33,60 @@ def _plt():
     return plt
 
 
+def _mae_columns(columns: list[str]) -> dict[str, list[tuple[str, str]]]:
+    """joint -> [(label, column)] of every `[<prefix>_]mae_<joint>_deg` column: the training MAE
+    (no prefix) first, then any other source (e.g. validation columns), whatever their prefix."""
+    out: dict[str, list[tuple[str, str]]] = {}
+    for c in columns:
+        m = re.fullmatch(r"(?:(.+)_)?mae_(.+)_deg", c)
+        if m:
+            out.setdefault(m.group(2), []).append((m.group(1) or "training", c))
+    return {j: sorted(v, key=lambda lc: lc[0] != "training") for j, v in out.items()}
+def validation_curve(rows, joints, out: Path, *, chosen_env_steps: int | None = None) -> Path | None:
+    """Validation MAE per joint vs env steps (left) and vs training wall time (right) from metrics rows
+    (dicts with env_steps, elapsed_s, val_mae_<joint>_deg); None when no row holds an evaluation.
+
+    chosen_env_steps: the exported (best) evaluation, marked on the left panel.
+    """
+    def num(v):
+        try:
+            return float(v)
+        except (TypeError, ValueError):
+            return math.nan
+
+    keys = [f"val_mae_{j}_deg" for j in joints]
+    pts = [r for r in rows if all(math.isfinite(num(r.get(k))) for k in keys)]
+    if not pts:
+        return None
+    plt = _plt()
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6), sharey=True)
+    for ax, x_key, label in ((axes[0], "env_steps", "env steps"),
+                             (axes[1], "elapsed_s", "training wall time (s; compile and evaluation excluded)")):
+        x = np.asarray([num(r.get(x_key)) for r in pts])
+        for j, k in zip(joints, keys):
+            ax.plot(x, [num(r[k]) for r in pts], marker="o", ms=3, lw=1.2,
+                    label=JOINT_TITLES.get(j, j.replace("_other", " (other leg)")))
+        ax.set_xlabel(label)
+        ax.grid(alpha=0.3)
+    if chosen_env_steps is not None:
+        axes[0].axvline(chosen_env_steps, color="k", lw=0.8, ls="--", label="exported (best)")
+    axes[0].set_ylabel("validation MAE (deg)")
+    axes[0].legend(fontsize=8)
+    fig.suptitle("Validation MAE during training (mean over the validation episodes)")
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
 def training_reward(metrics_csv: Path, out: Path) -> Path | None:
-    """Plot episode return vs episodes from a run's metrics.csv; None if absent or empty."""
+    """Episode return and MAE per joint vs episodes from a run's metrics.csv; None if absent or empty.
+
+    Top: mean episode return per chunk. Bottom: the episode-mean tracking error of every
+    `mae_<joint>_deg` column (solid), and of any `<source>_mae_<joint>_deg` column (dashed, same
+    colour per joint), in degrees; chunks in which no episode finished are gaps.
+    """
     if not metrics_csv.is_file():
         return None
     with metrics_csv.open() as fh:
@@ -50,13 +107,31 @@ def training_reward(metrics_csv: Path, out: Path) -> Path | None:
     ok = np.isfinite(x) & np.isfinite(y)
     if not ok.any():
         return None
+    finite = lambda col: any(math.isfinite(num(r[col])) for r in rows)  # noqa: E731
+    maes = {j: kept for j, series in _mae_columns(list(rows[0])).items()
+            if (kept := [(lab, c) for lab, c in series if finite(c)])}
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(6, 3.5))
+    fig, axes = plt.subplots(2 if maes else 1, 1, figsize=(6, 6 if maes else 3.5), sharex=True, squeeze=False)
+    ax = axes[0, 0]
     ax.plot(x[ok], y[ok], lw=1.2)
-    ax.set_xlabel("episodes" if x_key.startswith("episodes") else "env steps")
     ax.set_ylabel("mean episode return")
     ax.set_title("Reward per episode during training")
     ax.grid(alpha=0.3)
+    if maes:
+        ax = axes[1, 0]
+        colors = plt.cm.tab10(np.arange(len(maes)) % 10)
+        for color, (joint, series) in zip(colors, maes.items()):
+            for label, col in series:
+                v = np.asarray([num(r[col]) for r in rows])
+                fin = np.isfinite(x) & np.isfinite(v)
+                name = joint if label == "training" else f"{joint} ({label})"
+                ax.plot(x[fin], v[fin], "-" if label == "training" else "--", color=color, lw=1.1,
+                        label=name)
+        ax.set_ylabel("MAE per episode, deg")
+        ax.set_title("Tracking error per joint during training")
+        ax.legend(fontsize=7, ncol=3)
+        ax.grid(alpha=0.3)
+    axes[-1, 0].set_xlabel("episodes" if x_key.startswith("episodes") else "env steps")
     fig.tight_layout()
     fig.savefig(out, dpi=120)
     plt.close(fig)
@@ -91,7 +166,7 @@ def tracking(rows: list[dict], angle_deg: np.ndarray, goal_deg: np.ndarray, out:
                 ax.plot(pct, angle_deg[i, :n, j], "-", color=colors[si], lw=1.2, label=f"x{s:g}")
         speed = next(r["speed_class"] for r in rows if r["pattern"] == pat)
         axes[pi, 0].set_ylabel(f"{pat}\n({speed}), deg", fontsize=8)
-    for j, name in enumerate(("hip", "knee", "ankle")):
+    for j, name in enumerate(JOINTS):
         axes[0, j].set_title(JOINT_TITLES[name])
         axes[-1, j].set_xlabel("% gait cycle")
     axes[0, 2].legend(fontsize=7, title="scale (solid tracked,\ndashed desired)", title_fontsize=7, loc="best")
@@ -107,7 +182,7 @@ def boxplot(episodes: list[dict], key: str, out: Path, *, title: str, xlabel: st
     plt = _plt()
     groups = list(dict.fromkeys(e[key] for e in episodes))
     fig, axes = plt.subplots(1, 3, figsize=(12, 3.6), squeeze=False)
-    for j, name in enumerate(("hip", "knee", "ankle")):
+    for j, name in enumerate(JOINTS):
         ax = axes[0, j]
         data = [[e[f"mae_{name}_deg"] for e in episodes if e[key] == g] for g in groups]
         ax.boxplot(data, showfliers=True)
@@ -135,7 +210,7 @@ def robust(rows: list[dict], units: dict[str, str], out: Path, *, title: str) ->
     fig, axes = plt.subplots(n_rows, cols, figsize=(3.4 * cols, 2.7 * n_rows + 0.6), squeeze=False)
     for k, cond in enumerate(conditions):
         ax = axes[k // cols, k % cols]
-        for name in ("hip", "knee", "ankle"):
+        for name in JOINTS:
             mine = [r for r in rows if r["condition"] == cond and r["joint"] == name]
             x = np.asarray([float(r["level"]) for r in mine])
             y = np.asarray([float(r["mae_deg_mean"]) for r in mine])

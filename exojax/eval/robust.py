@@ -35,12 +35,14 @@ from typing import Any, TextIO
 
 import numpy as np
 
+from exojax.config import ConfigError
 from exojax.eval import tables
+from exojax.gait import JOINTS
 
 SCALES = (0.6, 0.9, 1.2)
 REPETITIONS = 1
 SETTINGS = "robust_settings.json"
-FILES = ((), ("robust",))  # what a robust evaluation writes: robust* (its settings file included)
+PREFIX = "robust"  # what a robust evaluation writes: robust* (its settings file included), beside any stage files
 COMPARED = ("controller", "engine", "seed", "scales", "repetitions", "conditions", "patterns")
 
 
@@ -74,8 +76,8 @@ NOMINAL = "nominal"
 def _steps(ms: float, control_dt: float, name: str) -> int:
     k = ms / 1000.0 / control_dt
     if abs(k - round(k)) > 1e-6:
-        raise ValueError(f"robust condition {name} = {ms:g} ms is not a whole multiple of env.model.control_dt = "
-                         f"{control_dt} s")
+        raise ConfigError(f"robust condition {name} = {ms:g} ms is not a whole multiple of env.model.control_dt = "
+                          f"{control_dt} s")
     return int(round(k))
 
 
@@ -134,7 +136,7 @@ def grid_config(env_config: Any, conditions: tuple[Condition, ...] = CONDITIONS)
     try:
         return dataclasses.replace(env_config, randomize=rand)
     except ValueError as err:
-        raise ValueError(f"the robust grid does not fit this env: {err}") from None
+        raise ConfigError(f"the robust grid does not fit this env: {err}") from None
 
 
 @dataclass(frozen=True)
@@ -183,6 +185,29 @@ def block_specs(base: Any, block_list: list[Block]) -> Any:
     return jax.tree_util.tree_map(lambda *xs: np.concatenate(xs), *parts)
 
 
+def check_output(out_dir: Path, settings: dict[str, Any], *, force: bool = False) -> list[Path]:
+    """Refuse (`run.EvalFolderError`) a folder whose robust_* files come from other settings, unless
+    `force`; returns the earlier robust_* files to replace. Stage files beside them are left alone."""
+    from exojax.eval.run import EvalFolderError, settings_diff
+
+    if out_dir.exists() and not out_dir.is_dir():
+        raise EvalFolderError(f"{out_dir} exists and is not a folder")
+    old = sorted(f for f in out_dir.iterdir() if f.is_file() and f.name.startswith(PREFIX)) if out_dir.is_dir() else []
+    if force or not old:
+        return old
+    hint = "pass --force to replace it, or --out another folder"
+    try:
+        before = json.loads((out_dir / SETTINGS).read_text())
+    except (OSError, ValueError):
+        raise EvalFolderError(f"{out_dir} holds robust results without a readable {SETTINGS}; refusing to mix "
+                              f"results: {hint}") from None
+    diff = settings_diff(before, settings, keys=COMPARED)
+    if diff:
+        raise EvalFolderError(f"{out_dir} already holds a robustness evaluation with other settings "
+                              f"({'; '.join(diff)}); refusing to overwrite it: {hint}")
+    return old
+
+
 def summary_rows(episodes: list[dict], where: dict[tuple[str, float], int], block_list: list[Block],
                  conditions: tuple[Condition, ...], n: int) -> tuple[list[dict], list[dict]]:
     """(robust_overall rows, robust_safety rows): per condition and level, the block's episodes."""
@@ -213,18 +238,18 @@ def evaluate_robust(env_config: Any, out_dir: str | Path, *, controller: str = "
     from exojax.eval import figures
     from exojax.eval.protocol import build_protocol, stage_patterns
     from exojax.eval.rollout import run_specs, specs_of
-    from exojax.eval.run import BatchProgress, check_output
+    from exojax.eval.run import BatchProgress
     from exojax.sim.env import ExoGaitEnv
 
     log = stream if stream is not None else sys.stderr
     scales = SCALES if scales is None else tuple(scales)
     conditions = CONDITIONS if conditions is None else tuple(conditions)
     if engine != "mjx":
-        raise ValueError(f"--stage robust runs on --engine mjx only (got {engine!r}): the grid is one batched program")
+        raise ConfigError(f"--stage robust runs on --engine mjx only (got {engine!r}): the grid is one batched program")
     if controller not in C.NAMES:
-        raise ValueError(f"controller {controller!r}: must be one of {', '.join(C.NAMES)}")
+        raise ConfigError(f"controller {controller!r}: must be one of {', '.join(C.NAMES)}")
     if repetitions < 1 or not scales:
-        raise ValueError(f"repetitions {repetitions} and scales {scales}: need at least one of each")
+        raise ConfigError(f"repetitions {repetitions} and scales {scales}: need at least one of each")
     desired = gait.load_set(env_config.desired_set)
     baseline = gait.load_set(env_config.baseline_set)
     cfg = grid_config(C.env_config_for(controller, env_config), conditions)
@@ -232,7 +257,7 @@ def evaluate_robust(env_config: Any, out_dir: str | Path, *, controller: str = "
     settings = {"controller": controller, "engine": engine, "drive": cfg.drive, "seed": seed,
                 "patterns": "dataset sets", **(header or {}), "scales": list(scales), "repetitions": repetitions,
                 "conditions": {c.name: {"unit": c.unit, "levels": list(c.levels)} for c in conditions}}
-    stale = check_output(out_dir, settings, force=force, settings_name=SETTINGS, files=FILES, compared=COMPARED)
+    stale = check_output(out_dir, settings, force=force)
     for f in stale:
         f.unlink()
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -260,7 +285,7 @@ def evaluate_robust(env_config: Any, out_dir: str | Path, *, controller: str = "
     wall = time.perf_counter() - t0
 
     rows = []
-    for b_i, b in enumerate(block_list):
+    for b in block_list:
         for i, r in enumerate(prot.rows):
             rows.append({"condition": b.condition, "level": b.level, **r, "kp": float(prot.kp[i]),
                          "kd": float(prot.kd[i]), "user_torque_limit": float(prot.user_torque_limit[i])})
@@ -285,8 +310,8 @@ def evaluate_robust(env_config: Any, out_dir: str | Path, *, controller: str = "
         for level in c.levels:
             at = {r["joint"]: r for r in mine if r["level"] == level}
             row = {f"{c.name} ({c.unit})": f"{level:g}"}
-            row.update({j: f"{at[j]['mae_deg_mean']:.2f} ± {at[j]['mae_deg_sd']:.2f}" for j in tables.JOINTS})
-            row["failures"] = at[tables.JOINTS[0]]["failures"]
+            row.update({j: f"{at[j]['mae_deg_mean']:.2f} ± {at[j]['mae_deg_sd']:.2f}" for j in JOINTS})
+            row["failures"] = at[JOINTS[0]]["failures"]
             table.append(row)
         md.append(tables.markdown(table, f"{c.name} ({c.unit})"))
     md += ["## Figure", "", f"![robust]({fig.name})", "",
@@ -322,7 +347,7 @@ def format_summary(summary: dict) -> str:
     for r in summary["overall"]:
         seen.setdefault((r["condition"], r["level"]), {})[r["joint"]] = r
     for (cond, level), at in seen.items():
-        mae = " / ".join(f"{at[j]['mae_deg_mean']:.2f}" for j in tables.JOINTS)
-        lines.append(f"  {cond} {level:g}: {mae} [{at[tables.JOINTS[0]]['failures']}]")
+        mae = " / ".join(f"{at[j]['mae_deg_mean']:.2f}" for j in JOINTS)
+        lines.append(f"  {cond} {level:g}: {mae} [{at[JOINTS[0]]['failures']}]")
     lines.append(f"robust: {summary['markdown']} ({summary['wall_s']:.0f} s)")
     return "\n".join(lines)

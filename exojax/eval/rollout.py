@@ -3,10 +3,11 @@
 Every episode: `env.reset_to(spec, key)` then a `lax.scan` over the longest episode of the
 batch; each episode stops counting after its own end (time limit or failure) and its state
 is frozen there (no auto-reset), so the scan length only costs compute, never changes a
-number. Episodes run as `pmap` over the local devices of `vmap` over a batch; the protocol
-is cut into equal batches (the last one padded with repeats of its final episode, then
-dropped), so one program serves every batch. Episode i's reset noise comes from
-`fold_in(PRNGKey(seed), i)`: results do not depend on the batch size or device count.
+number. Episodes run as `pmap` over the local devices of `vmap` over a batch (`Rollout`, built
+once and callable with any controller params); the protocol is cut into equal batches (the
+last one padded with repeats of its final episode, then dropped), so one program serves
+every batch. Episode i's reset noise comes from `fold_in(PRNGKey(seed), i)`: results do not
+depend on the batch size or device count.
 
 Per episode (all degrees / N m / J, joints in the env's tracked order):
 - `mae_<joint>_deg`: mean over the episode's steps of `metrics["abs_err_<joint>_deg"]`;
@@ -24,7 +25,8 @@ Per episode (all degrees / N m / J, joints in the env's tracked order):
   side of the interaction is `user_torque_<joint>_mean_abs` above;
 - trajectories (length + 1 points from the reset, NaN after the end): angle, goal (deg)
   and exo torque (N m) of the tracked joints: the true ones, also where `env.randomize`
-  delays and disturbs the observation.
+  delays and disturbs the observation; with `record_qpos`, the whole `qpos` too (to draw the
+  model, `exojax.eval.render`).
 """
 
 from __future__ import annotations
@@ -62,6 +64,7 @@ class RolloutResult:
     goal_deg: np.ndarray  # (E, T + 1, J) desired angles
     exo_torque: np.ndarray  # (E, T, J) N m
     joint_names: tuple[str, ...]
+    qpos: np.ndarray | None = None  # (E, T + 1, nq) with record_qpos, NaN after the episode's end
 
     def episode_rows(self, rows: list[dict]) -> list[dict]:
         """Protocol rows (spec columns) extended with this rollout's per-episode metrics."""
@@ -126,8 +129,9 @@ def safety_update(acc: dict[str, Any], exo: Any, prev_exo: Any, has_prev: Any, v
     }
 
 
-def make_episode_fn(env, controller_fn, length: int):
-    """f(params, spec, key) -> per-episode sums and per-step trajectories of one episode."""
+def make_episode_fn(env, controller_fn, length: int, *, record_qpos: bool = False):
+    """f(params, spec, key) -> per-episode sums and per-step trajectories of one episode
+    (with `record_qpos`, the model's qpos at every step as a fifth output)."""
     sides = env.config.actuated_sides
     i_ang = jnp.asarray(feature_indices(env.observation_layout, sides, "angle"))
     i_goal = jnp.asarray(feature_indices(env.observation_layout, sides, "goal"))
@@ -185,17 +189,21 @@ def make_episode_fn(env, controller_fn, length: int):
             }
             nan = jnp.where(alive, 0.0, jnp.nan)
             out = (jnp.rad2deg(q1) + nan, jnp.rad2deg(goal1) + nan, exo + nan)
+            if record_qpos:
+                out += (s1.pipeline_state.qpos + nan,)
             # Freeze a finished episode: later steps neither count nor move it.
             s_next = jax.tree_util.tree_map(lambda a, b: jnp.where(alive, a, b), s1, s)
             alive_next = alive & (s1.done == 0)
             return (s_next, alive_next, acc, exo, jnp.ones(())), out
 
         carry0 = (s0, jnp.asarray(True), acc0, zeros(nj), jnp.zeros(()))
-        (_, _, acc, _, _), (ang, goal, exo) = jax.lax.scan(body, carry0, None, length=length)
+        (_, _, acc, _, _), traj = jax.lax.scan(body, carry0, None, length=length)
         q_start, goal_start = truth(s0)
-        ang = jnp.concatenate([jnp.rad2deg(q_start)[None], ang])
-        goal = jnp.concatenate([jnp.rad2deg(goal_start)[None], goal])
-        return acc, ang, goal, exo
+        ang = jnp.concatenate([jnp.rad2deg(q_start)[None], traj[0]])
+        goal = jnp.concatenate([jnp.rad2deg(goal_start)[None], traj[1]])
+        if record_qpos:
+            return acc, ang, goal, traj[2], jnp.concatenate([s0.pipeline_state.qpos[None], traj[3]])
+        return acc, ang, goal, traj[2]
 
     return episode
 
@@ -230,51 +238,85 @@ def _summarise(acc: dict[str, np.ndarray], joints: tuple[str, ...]) -> dict[str,
     return out
 
 
+class Rollout:
+    """The batched rollout of a fixed set of episodes, prepared once and run with any controller params.
+
+    One `pmap` of `vmap` of the episode, built here and kept: every call with same-shaped
+    params reuses the compiled program (the training-time validation calls it after every
+    evaluation point with the actor of the moment). `trace_count` says how often the
+    episode was traced (1 after any number of calls with same-shaped params).
+    """
+
+    def __init__(self, env, controller_fn: Callable, specs: EpisodeSpec, *, seed: int, batch_size: int = 200,
+                 params_per_episode: bool = False, devices: list | None = None, length: int | None = None,
+                 key_index: np.ndarray | None = None, record_qpos: bool = False) -> None:
+        n = int(np.shape(specs.desired_index)[0])
+        if n == 0:
+            raise ValueError("no episodes to run")
+        devices = list(devices) if devices is not None else jax.local_devices()
+        self.n, self.n_dev, self.specs = n, len(devices), specs
+        if length is None:
+            length = int(np.max(np.asarray(env.episode_lengths)[np.asarray(specs.desired_index)]))
+        self.per_dev = -(-min(batch_size, n) // self.n_dev)
+        self.batch = self.per_dev * self.n_dev
+        self.joints = tracked_names(env)
+        self.params_per_episode = params_per_episode
+        self._traces = [0]
+
+        def counted(params, obs, state):
+            self._traces[0] += 1  # Python side effect: runs once per trace, never per step
+            return controller_fn(params, obs, state)
+
+        episode = make_episode_fn(env, counted, length, record_qpos=record_qpos)
+        p_axis = 0 if params_per_episode else None
+        self._fn = jax.pmap(jax.vmap(episode, in_axes=(p_axis, 0, 0)), in_axes=(p_axis, 0, 0), devices=devices)
+        key_index = np.arange(n) if key_index is None else np.asarray(key_index)
+        self.keys = np.asarray(episode_keys(seed, int(key_index.max()) + 1))[key_index]
+
+    @property
+    def trace_count(self) -> int:
+        """Traces of the episode function so far."""
+        return self._traces[0]
+
+    def __call__(self, params: Any, progress: Callable[[int, int], None] | None = None) -> RolloutResult:
+        """Every episode with controller `params` (a leading episode axis with `params_per_episode`)."""
+        n, batch = self.n, self.batch
+        chunks = []
+        for start in range(0, n, batch):
+            idx = np.arange(start, start + batch)
+            idx = np.minimum(idx, n - 1)  # pad the last batch with repeats, dropped below
+            shard = lambda x, idx=idx: np.asarray(x)[idx].reshape((self.n_dev, self.per_dev) + np.shape(x)[1:])  # noqa: E731
+            p = jax.tree_util.tree_map(shard, params) if self.params_per_episode else params
+            out = self._fn(p, jax.tree_util.tree_map(shard, self.specs), shard(self.keys))
+            out = jax.tree_util.tree_map(lambda x: np.asarray(x).reshape((batch,) + x.shape[2:]), out)
+            take = min(batch, n - start)
+            chunks.append(jax.tree_util.tree_map(lambda x, take=take: x[:take], out))
+            if progress is not None:
+                progress(start + take, n)
+        acc, ang, goal, exo, *qpos = jax.tree_util.tree_map(lambda *xs: np.concatenate(xs), *chunks)
+        acc = {k: np.asarray(v, np.float64) for k, v in acc.items()}
+        return RolloutResult(metrics=_summarise(acc, self.joints), angle_deg=ang, goal_deg=goal, exo_torque=exo,
+                             joint_names=self.joints, qpos=qpos[0] if qpos else None)
+
+
 def run_specs(env, controller: Controller, specs: EpisodeSpec, *, seed: int, batch_size: int = 200,
               params_per_episode: bool = False, devices: list | None = None,
               length: int | None = None, params: Any = None,
-              key_index: np.ndarray | None = None,
+              key_index: np.ndarray | None = None, record_qpos: bool = False,
               progress: Callable[[int, int], None] | None = None) -> RolloutResult:
     """Roll out every episode of `specs` (batched EpisodeSpec, numpy leaves) with `controller`.
 
     `params` replaces the controller's own params; with `params_per_episode` they carry a
     leading episode axis (a gain search), otherwise all episodes share them. `key_index`:
     episode e resets with key fold_in(PRNGKey(seed), key_index[e]) (default e), so repeats of
-    one episode under several controllers can start from the same state. `progress(done, n)`
-    is called after every batch.
+    one episode under several controllers can start from the same state. `record_qpos`: keep
+    every step's qpos (`RolloutResult.qpos`). `progress(done, n)` is called after every batch.
+    (`Rollout` keeps the program for repeated calls.)
     """
-    n = int(np.shape(specs.desired_index)[0])
-    if n == 0:
-        raise ValueError("no episodes to run")
-    devices = list(devices) if devices is not None else jax.local_devices()
-    n_dev = len(devices)
-    if length is None:
-        length = int(np.max(np.asarray(env.episode_lengths)[np.asarray(specs.desired_index)]))
-    per_dev = -(-min(batch_size, n) // n_dev)
-    batch = per_dev * n_dev
-    joints = tracked_names(env)
-    episode = make_episode_fn(env, controller.fn, length)
-    p_axis = 0 if params_per_episode else None
-    fn = jax.pmap(jax.vmap(episode, in_axes=(p_axis, 0, 0)), in_axes=(p_axis, 0, 0), devices=devices)
-    key_index = np.arange(n) if key_index is None else np.asarray(key_index)
-    keys = np.asarray(episode_keys(seed, int(key_index.max()) + 1))[key_index]
-    params = controller.params if params is None else params
-    chunks = []
-    for start in range(0, n, batch):
-        idx = np.arange(start, start + batch)
-        idx = np.minimum(idx, n - 1)  # pad the last batch with repeats, dropped below
-        shard = lambda x: np.asarray(x)[idx].reshape((n_dev, per_dev) + np.shape(x)[1:])  # noqa: E731
-        p = jax.tree_util.tree_map(shard, params) if params_per_episode else params
-        out = fn(p, jax.tree_util.tree_map(shard, specs), shard(keys))
-        out = jax.tree_util.tree_map(lambda x: np.asarray(x).reshape((batch,) + x.shape[2:]), out)
-        take = min(batch, n - start)
-        chunks.append(jax.tree_util.tree_map(lambda x: x[:take], out))
-        if progress is not None:
-            progress(start + take, n)
-    acc, ang, goal, exo = jax.tree_util.tree_map(lambda *xs: np.concatenate(xs), *chunks)
-    acc = {k: np.asarray(v, np.float64) for k, v in acc.items()}
-    return RolloutResult(metrics=_summarise(acc, joints), angle_deg=ang, goal_deg=goal, exo_torque=exo,
-                         joint_names=joints)
+    rollout = Rollout(env, controller.fn, specs, seed=seed, batch_size=batch_size,
+                      params_per_episode=params_per_episode, devices=devices, length=length, key_index=key_index,
+                      record_qpos=record_qpos)
+    return rollout(controller.params if params is None else params, progress)
 
 
 def run_protocol(env, protocol: Protocol, controller: Controller, *, seed: int, batch_size: int = 200,

@@ -6,7 +6,9 @@ The chunk is compiled ahead of time (`lower().compile()`), so compile time is me
 reported apart from training time. A resumed session restores the whole TrainState from
 the newest checkpoint and continues with the same chunking: its final state is bitwise the
 state of an uninterrupted run (replay buffer included; with train.save_buffer = false the
-buffer restarts empty and the resumed run differs).
+buffer restarts empty and the resumed run differs). With train.eval_every the validation
+protocol runs between chunks (`exojax.pipeline.validation`); it changes nothing in the
+training, and the best params of train.export = "best" are kept in the checkpoints.
 """
 
 from __future__ import annotations
@@ -21,11 +23,13 @@ from pathlib import Path
 from typing import Any, Callable, TextIO
 
 from exojax import __version__
-from exojax.config import to_dict
+from exojax.config import ConfigError, to_dict
 from exojax.experiment import ExperimentConfig, make_env, save_resolved, tracked_joints
 from exojax.pipeline import metrics as mlib
 from exojax.pipeline import policy_io
 from exojax.pipeline import runs
+from exojax.pipeline import tensorboard as tb
+from exojax.pipeline.validation import VAL_CURVE
 
 
 class _CurrentStderr:
@@ -121,8 +125,8 @@ def check_devices(cfg: ExperimentConfig) -> int:
     for name in ("num_envs", "batch_size", "buffer_size"):
         v = getattr(cfg.agent, name)
         if v % n:
-            raise ValueError(f"agent.{name} = {v} must be a multiple of the {n} XLA devices the batch is split "
-                             f"over (change it, or set EXOJAX_HOST_DEVICES to a divisor)")
+            raise ConfigError(f"agent.{name} = {v} must be a multiple of the {n} XLA devices the batch is split "
+                              f"over (change it, or set EXOJAX_HOST_DEVICES to a divisor)")
     return n
 
 
@@ -140,11 +144,7 @@ def plan(cfg: ExperimentConfig) -> tuple[int, int]:
 def compile_chunk(chunk: Any, state: Any) -> tuple[Callable[[Any], Any], float]:
     """(callable, compile seconds): the chunk compiled ahead of time for `state`'s shapes."""
     t0 = time.perf_counter()
-    fn = getattr(chunk, "_fn", None)  # TrainChunk wraps a jax.pmap; AOT-compile it when possible
-    try:
-        compiled = fn.lower(state).compile()
-    except Exception:  # an agent without AOT lowering: compile happens in the first call instead
-        return chunk, math.nan
+    compiled = chunk._fn.lower(state).compile()  # a TrainChunk wraps a jax.pmap: compile it ahead of time
     return compiled, time.perf_counter() - t0
 
 
@@ -156,8 +156,10 @@ def run_session(run_dir: Path, cfg: ExperimentConfig, *, resume: bool, require_c
     resume: continue from the newest checkpoint if there is one (require_checkpoint: refuse
     when there is none). stop_after: end this session after that many chunks (checkpointed;
     continue with resume). Writes config.toml, run.json, metrics.csv, train.log,
-    checkpoints/ and, when training is complete, policy/.
+    checkpoints/ and, when training is complete, policy/ (and tensorboard/ with train.tensorboard;
+    with train.eval_every also the val_* columns of metrics.csv and val_curve.png).
     """
+    tb.require(cfg.train.tensorboard)  # before anything is written or compiled
     import jax
     import numpy as np
 
@@ -168,12 +170,12 @@ def run_session(run_dir: Path, cfg: ExperimentConfig, *, resume: bool, require_c
     ckdir = run_dir / runs.CHECKPOINTS
     log = RunLog(run_dir / runs.LOG, stream)
     joints = tracked_joints(cfg.env)
-    columns = mlib.columns(joints)
+    columns = mlib.columns(joints, validation=cfg.train.eval_every > 0)
     n_dev = jax.device_count()
     info = runs.read_run_json(run_dir)
     if resume and info.get("devices") not in (None, n_dev):
-        raise ValueError(f"{run_dir} was trained on {info['devices']} XLA devices, this process has {n_dev}: "
-                         f"run with EXOJAX_HOST_DEVICES={info['devices']} to resume it")
+        raise ConfigError(f"{run_dir} was trained on {info['devices']} XLA devices, this process has {n_dev}: "
+                          f"run with EXOJAX_HOST_DEVICES={info['devices']} to resume it")
     have_ckpt = resume and ddpg.latest_step(ckdir) is not None
     if require_checkpoint and not have_ckpt:
         raise FileNotFoundError(f"no checkpoint in {ckdir}: nothing to resume (start the run again with "
@@ -201,21 +203,30 @@ def run_session(run_dir: Path, cfg: ExperimentConfig, *, resume: bool, require_c
     state = ddpg.init(env, cfg.agent, cfg.seed)
     jax.block_until_ready(state)
     init_s = time.perf_counter() - t0
+    val = None
+    if cfg.train.eval_every:
+        from exojax.eval.validation import Validator
+        from exojax.pipeline.validation import TrainingValidation
+
+        val = TrainingValidation(cfg, env, Validator(cfg))
     rows: list[dict[str, Any]] = []
     if have_ckpt:
         state, meta = ddpg.restore(ckdir, state, warn=log)
         step = int(meta.get("step", ddpg.latest_step(ckdir)))
         if meta.get("config") is not None and meta["config"] != to_dict(cfg.agent):
-            raise ValueError(f"checkpoint {ckdir / str(step)} was written with another agent config than "
-                             f"{run_dir / runs.CONFIG}")
+            raise ConfigError(f"checkpoint {ckdir / str(step)} was written with another agent config than "
+                              f"{run_dir / runs.CONFIG}")
         for moved in set_aside(ckdir, step):  # else they would count as the newest, and collide with new saves
             log(f"moved the damaged checkpoint aside to {moved}")
         if not meta.get("has_buffer", True):
             log("note: the checkpoint has no replay buffer (train.save_buffer = false): the resumed run "
                 "refills it and will not match an uninterrupted run exactly")
         rows = [dict(r) for r in meta.get("metrics", [])]
+        if val is not None:
+            val.restore(ckdir, step, meta, ddpg.unreplicate(state.params))
         log(f"resumed from checkpoint {ckdir / str(step)} (env step {rows[-1]['env_steps'] if rows else 0:,d})")
     runs.write_csv(run_dir / runs.METRICS, rows, columns)  # drops rows after the checkpoint
+    board = tb.MetricsBoard(run_dir, rows) if cfg.train.tensorboard else None
     done_iters = int(np.asarray(jax.device_get(state.iteration)).reshape(-1)[0])
     elapsed_before = float(rows[-1]["elapsed_s"]) if rows else 0.0
 
@@ -224,6 +235,9 @@ def run_session(run_dir: Path, cfg: ExperimentConfig, *, resume: bool, require_c
         log(f"compiled: env reset + init {init_s:.1f} s, train chunk ({n} iterations x {cfg.agent.num_envs} envs, "
             f"{cfg.agent.updates_per_iteration} updates each) {compile_s:.1f} s; compile time is kept out of the "
             "steps/s figures")
+        if val is not None:
+            log(f"validation every {cfg.train.eval_every:,d} env steps and at the end: {len(val.validator)} episodes "
+                f"of {cfg.eval.validation_set} (compiled at the first one); exported policy: {cfg.train.export}")
     else:  # nothing left to train (a finished run continued): no chunk to compile
         fn, compile_s = None, 0.0
         log(f"training already complete ({total_steps:,d} env steps)")
@@ -232,6 +246,7 @@ def run_session(run_dir: Path, cfg: ExperimentConfig, *, resume: bool, require_c
     first_row = True
     try:
         while done_iters < total_iters and (stop_after is None or chunks_run < stop_after):
+            steps_before = done_iters * cfg.agent.num_envs
             t1 = time.perf_counter()
             state, m = fn(state)
             hm = ddpg.host_metrics(m)  # blocks until the chunk is done
@@ -244,23 +259,37 @@ def run_session(run_dir: Path, cfg: ExperimentConfig, *, resume: bool, require_c
                                  updates_per_iteration=cfg.agent.updates_per_iteration, wall_s=dt,
                                  elapsed_s=elapsed_before + train_s, compile_s=compile_s if first_row else None)
             first_row = False
+            evaluated = val is not None and val.due(steps_before, done_iters * cfg.agent.num_envs,
+                                                    final=done_iters >= total_iters)
+            if evaluated:  # host copy of the params: the next chunk donates the state
+                row.update(val.evaluate(ddpg.unreplicate(state.params), iteration=done_iters,
+                                        env_steps=row["env_steps"]))
             rows.append(row)
             runs.append_csv(run_dir / runs.METRICS, row, columns)
+            if board is not None:
+                board.write(row)
             eta = train_s / chunks_run * ((total_iters - done_iters) // n)
             prog.update(n * cfg.agent.num_envs, mlib.progress_line(row, joints, total_steps, eta),
                         f"{row['env_steps_per_s']:,.0f} steps/s return {row['episode_return']:.1f}")
+            if evaluated:
+                log(val.line(row), echo=prog.mode == "lines")
+                val.draw(rows, run_dir / VAL_CURVE)
             last = done_iters >= total_iters or (stop_after is not None and chunks_run >= stop_after)
             if chunk_no % cfg.train.checkpoint_every == 0 or last:
                 ddpg.save(ckdir, state, config=cfg.agent, metrics=rows, keep=cfg.train.keep_checkpoints,
-                          save_buffer=cfg.train.save_buffer)
+                          save_buffer=cfg.train.save_buffer, **(val.checkpoint_args() if val is not None else {}))
     except KeyboardInterrupt:
         prog.close()
+        if board is not None:
+            board.close()
         latest = ddpg.latest_step(ckdir)
         log(f"interrupted at env step {done_iters * cfg.agent.num_envs:,d}; newest checkpoint: "
             f"{'none' if latest is None else ckdir / str(latest)}; continue with `exojax train --resume {run_dir}`")
         _finish(run_dir, info, "interrupted", compile_s, init_s, train_s)
         raise
     prog.close()
+    if board is not None:
+        board.close()
     complete = done_iters >= total_iters
     rate = chunks_run * n * cfg.agent.num_envs / train_s if train_s > 0 else math.nan
     if chunks_run:
@@ -269,9 +298,15 @@ def run_session(run_dir: Path, cfg: ExperimentConfig, *, resume: bool, require_c
     if complete:
         params = ddpg.unreplicate(state.params)
         env_steps = int(np.asarray(jax.device_get(state.env_steps)).reshape(-1)[0])
-        folder, what = policy_io.export_safely(params, cfg, env, run_dir / runs.POLICY, step=done_iters,
-                                               env_steps=env_steps)
-        log(f"policy {what}: {folder} (actor.npz + manifest.json)")
+        step, selected = done_iters, None
+        if val is not None:
+            params, step, env_steps, selected = val.export_choice(params, done_iters, env_steps)
+            if val.summary() is not None:
+                info["export"] = val.summary()
+        folder, what = policy_io.export_safely(params, cfg, env, run_dir / runs.POLICY, step=step,
+                                               env_steps=env_steps, selected=selected)
+        chosen = f", the best validation at env step {env_steps:,d}" if selected else ""
+        log(f"policy {what}: {folder} (actor.npz + manifest.json{chosen})")
     else:
         log(f"stopped after {chunks_run} chunks (checkpointed); continue with `exojax train --resume {run_dir}`")
     _finish(run_dir, info, "complete" if complete else "stopped", compile_s, init_s, train_s)

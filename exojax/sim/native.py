@@ -2,9 +2,10 @@
 
 Same model (the very MjModel MJX runs, `driver.driven_model`), same control step (exo torque
 held for `n_substeps` physics steps, or the impedance driver's law at every physics step; the
-user's PD toward their targets recomputed every `user.update_dt`), same observation layout, reward, metrics and episode specs; float64 throughout
-(MJX runs float32). It lets an exported numpy policy (`exojax.policy.load`) drive the
-plain MuJoCo that users take away, and checks that what was learnt in MJX holds there.
+user's PD toward their targets recomputed every `user.update_dt`), same observation layout,
+reward, metrics and episode specs; float64 throughout (MJX runs float32). It lets an exported
+numpy policy (`exojax.policy.load`) drive the plain MuJoCo that users take away, and checks
+that what was learnt in MJX holds there.
 
 Episode specs are `exojax.sim.env.EpisodeSpec`-like objects of scalars (or plain dicts
 with the same keys). `reset_to(spec, noise_q, noise_v)` takes the reset noise explicitly
@@ -23,16 +24,16 @@ sensor noise is MJX's, draw for draw (jax.random on the host); without it, a num
 
 from __future__ import annotations
 
-from typing import Any
-
 import copy
 import dataclasses
+from typing import Any
 
 import jax
 import mujoco
 import numpy as np
 
 from exojax import gait
+from exojax.config import ConfigError
 from exojax.gait.table import N_SEGMENTS, spline_coefficients
 from exojax.sim import driver
 from exojax.sim import randomize as R
@@ -114,8 +115,8 @@ class NativeExoGaitEnv:
         self._user_every = config.user_substeps
         self._drv_kp, self._drv_kd = driver.joint_gains(config)
         if config.drive == "impedance" and config.driver.feedback != "pd":
-            raise ValueError(f"env.driver.feedback = {config.driver.feedback!r}: the native twin runs the "
-                             "driver's PD law only (computed torque at physics rate is MJX-only)")
+            raise ConfigError(f"env.driver.feedback = {config.driver.feedback!r}: the native twin runs the "
+                              "driver's PD law only (computed torque at physics rate is MJX-only)")
         self.episode_lengths = np.rint(self.desired.stride_time / self.control_dt).astype(np.int32)
         aff, oth = config.affected_side, config.other_side
         self._sides = config.actuated_sides

@@ -22,6 +22,7 @@ import mujoco
 import numpy as np
 from flax import struct
 
+from exojax.gait import JOINTS
 from exojax.sim.env_config import EnvConfig
 
 # fold_in constants: own key streams, so switching randomisation on leaves every other draw as it was.
@@ -116,7 +117,8 @@ def nominal(config: EnvConfig, n_bodies: int, n_act: int, xp: Any, dtype: Any = 
         armature_scale=one(N_HINGES), floor_friction_scale=scalar(1.0), torque_scale=one(n_act),
         obs_delay=zero_steps, action_delay=zero_steps, angle_noise=scalar(0.0), velocity_noise=scalar(0.0),
         user_gain_scale=scalar(1.0), user_torque_scale=scalar(1.0),
-        spasticity_gain=scalar(config.user.spasticity_gain), perturbation_torque=scalar(config.user.perturbation_torque),
+        spasticity_gain=scalar(config.user.spasticity_gain),
+        perturbation_torque=scalar(config.user.perturbation_torque),
     )
 
 
@@ -172,7 +174,7 @@ def noise_matrices(layout: list[dict[str, str]], config: EnvConfig) -> tuple[np.
     m_q, m_v = np.zeros((len(layout), N_HINGES)), np.zeros((len(layout), N_HINGES))
     sides = (config.affected_side, config.other_side)
     for slot in range(N_HINGES):
-        joint = f"{('hip', 'knee', 'ankle')[slot % 3]}_{sides[slot // 3]}"
+        joint = f"{JOINTS[slot % 3]}_{sides[slot // 3]}"
         for feat, mat, sign in (("angle", m_q, 1.0), ("error", m_q, -1.0), ("velocity", m_v, 1.0),
                                 ("exo_velocity", m_v, 1.0)):
             if f"{joint}.{feat}" in names:
