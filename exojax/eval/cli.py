@@ -1,6 +1,6 @@
 """`exojax evaluate`: Stage 1 / Stage 2 tables and figures for a run or a baseline controller.
 
-    exojax evaluate DIR [--stage 1|2|val|all|1,val...] [--patterns FOLDER] [--timing assigned|own]
+    exojax evaluate DIR [--stage 1|2|val|all|1,val...|robust] [--patterns FOLDER] [--timing assigned|own]
                         [--controller policy|pd|computed-torque|oracle|zero] [--engine mjx|mujoco]
                         [--seed N] [--repetitions N] [--out PARENT] [--force]
     exojax evaluate --config experiments/default.toml --controller pd --out DIR [...]
@@ -12,6 +12,9 @@ DIR/<controller>[...]/. `--stage val` runs the validation set (sources in neithe
 Stage 2) with Stage 2's protocol: choose options and checkpoints on it and on Stage 1, never on
 Stage 2. A folder holding an evaluation with other settings is refused
 (--force replaces it); the result table and the Markdown path are printed at the end.
+`--stage robust` runs the robustness grid (`exojax.eval.robust`: Stage 1 patterns under latency,
+noise, mass, friction, torque, user strength, spasticity and perturbation conditions) into the
+same folder, as robust_*.
 """
 
 from __future__ import annotations
@@ -29,7 +32,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("run_dir", nargs="?", type=Path, help="training run folder (config.toml, policy/)")
     parser.add_argument("--stage", default="all",
                         help="protocol stage: 1, 2, val (the validation set, Stage 2's protocol), a comma-separated "
-                             "list such as 1,val, or all = 1,2 (default: all)")
+                             "list such as 1,val, or all = 1,2 (default: all); robust = the robustness grid on the "
+                             "Stage 1 patterns (exojax.eval.robust)")
     parser.add_argument("--patterns", type=Path, default=None,
                         help="pattern folder (dataset format): replaces the unseen set in stage 2, the desired set in "
                              "stage 1")
@@ -60,9 +64,11 @@ def run(args: argparse.Namespace) -> int:
     from exojax.eval.protocol import parse_stages
     from exojax.eval.run import evaluate, evaluate_run, format_summary, output_name
 
-    stages = parse_stages(args.stage, option="--stage")
     if args.repetitions is not None and args.repetitions < 1:
         raise ConfigError(f"--repetitions {args.repetitions}: must be >= 1")
+    if args.stage == "robust":
+        return _run_robust(args)
+    stages = parse_stages(args.stage, option="--stage")
     if args.run_dir is not None:
         if args.config is not None:
             raise ConfigError("give either a run folder DIR or --config, not both")
@@ -89,4 +95,37 @@ def run(args: argparse.Namespace) -> int:
                            timing=args.timing, force=args.force,
                            header={"config": str(args.config) if args.config else "defaults"})
     print(format_summary(summary))
+    return 0
+
+
+def _run_robust(args: argparse.Namespace) -> int:
+    """`--stage robust`: the robustness grid of a run or of a baseline controller."""
+    from exojax.eval import robust
+    from exojax.eval.run import output_name
+
+    if args.patterns is not None or args.timing is not None:
+        raise ConfigError("--stage robust runs the Stage 1 patterns: --patterns and --timing do not apply")
+    if args.run_dir is not None:
+        if args.config is not None:
+            raise ConfigError("give either a run folder DIR or --config, not both")
+        summary = robust.evaluate_robust_run(args.run_dir, controller=args.controller or "policy", engine=args.engine,
+                                             seed=args.seed, repetitions=args.repetitions, force=args.force,
+                                             out=args.out)
+    else:
+        if args.out is None:
+            raise ConfigError("without a run folder, give --out DIR (and optionally --config FILE)")
+        controller = args.controller or "pd"
+        if controller == "policy":
+            raise ConfigError("--controller policy needs a run folder DIR (its policy/)")
+        from exojax.experiment import ExperimentConfig, load_experiment
+
+        if args.config is None and args.overrides:
+            raise ConfigError("--set needs --config")
+        cfg = load_experiment(args.config, args.overrides) if args.config is not None else ExperimentConfig()
+        summary = robust.evaluate_robust(
+            cfg.env, args.out / output_name(controller, args.engine), controller=controller, engine=args.engine,
+            seed=cfg.eval.seed if args.seed is None else args.seed,
+            repetitions=robust.REPETITIONS if args.repetitions is None else args.repetitions,
+            header={"config": str(args.config) if args.config else "defaults"}, force=args.force)
+    print(robust.format_summary(summary))
     return 0

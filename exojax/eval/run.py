@@ -10,7 +10,8 @@
 - `stage{n}_by_speed.csv`, `_by_subject.csv` (baseline subject), `_by_scale.csv` (desired
   scale), `_by_baseline_scale.csv`: the same statistics per group,
 - `stage{n}_episodes.csv`: one row per episode (spec, MAE per joint, return, failure,
-  interaction metrics), `stage{n}.md`: every table in degrees, and PNG figures
+  interaction and safety metrics), `stage{n}_safety.csv`: the safety and interaction metrics
+  per joint (`tables.safety`), `stage{n}.md`: every table in degrees, and PNG figures
   (`stage{n}_tracking.png`, `stage{n}_box_{speed,subject,scale,baseline_scale}.png`,
   `training_reward.png` when DIR/metrics.csv exists).
 
@@ -54,6 +55,9 @@ GROUPS = (
     ("by_scale", "scale", "desired scale"),
     ("by_baseline_scale", "baseline_scale", "baseline scale"),
 )
+SAFETY_TITLE = ("Safety and interaction (per joint; means over episodes of each episode's peak |torque| N m, RMS "
+                "torque rate N m/s, peak |power| W, % of steps at the torque limit / a joint limit; user mean "
+                "|torque| N m)")
 STAGE_TITLES = {1: "Stage 1 (seen patterns)", 2: "Stage 2 (unseen patterns)",
                 "val": "Validation (sources in neither Stage 1 nor Stage 2)"}
 ENGINES = ("mjx", "mujoco")
@@ -288,6 +292,9 @@ def write_stage(out_dir: Path, stage, protocol, result, *, header: dict[str, Any
                               "Interaction (means over episodes: |torque| per step in N m, work per episode in J)"))
     share = float(np.mean([e["exo_share"] for e in episodes]))
     md += [f"Exo share of the affected leg's joint torque, sum|exo| / (sum|exo| + sum|user|): {share:.2f}", ""]
+    safety = tables.safety(episodes, result.joint_names)
+    tables.write_csv(out_dir / f"{p}_safety.csv", safety)
+    md.append(tables.markdown(safety, SAFETY_TITLE))
     figs = [figures.tracking(protocol.rows, result.angle_deg, result.goal_deg, out_dir / f"{p}_tracking.png",
                              title=f"{STAGE_TITLES[stage]}: desired vs tracked ({header['controller']})")]
     for suffix, key, label in GROUPS:
