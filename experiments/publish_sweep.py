@@ -2,10 +2,11 @@
 
 Copies the sweep's summary.{csv,md}, members.csv and sweep.toml, and per member its
 config.toml, metrics.csv and the evaluation tables (CSV and Markdown, no figures or
-checkpoints: the repository keeps numbers, not weights, for sweep members). Refuses to
-replace an existing folder unless --force is given.
+checkpoints: the repository keeps numbers, not weights, for sweep members, unless
+--policies copies each member's exported `policy/` too). Refuses to replace an existing
+folder unless --force is given.
 
-    python experiments/publish_sweep.py runs/default_seeds default_seeds [--force]
+    python experiments/publish_sweep.py runs/default_seeds default_seeds [--policies] [--force]
 """
 
 from __future__ import annotations
@@ -23,10 +24,12 @@ def main() -> None:
     p.add_argument("sweep", type=Path)
     p.add_argument("name")
     p.add_argument("--controller", default="policy")
+    p.add_argument("--policies", action="store_true", help="also copy each member's policy/ (actor.npz + manifest)")
     p.add_argument("--force", action="store_true")
     a = p.parse_args()
     members = sorted((a.sweep / "members").glob("*"), key=lambda d: int(d.name) if d.name.isdigit() else -1)
-    for need in [a.sweep / "summary.csv", a.sweep / "members.csv", *[m / "eval" / a.controller for m in members]]:
+    needs = [a.sweep / "summary.csv", a.sweep / "members.csv", *[m / "eval" / a.controller for m in members]]
+    for need in needs + ([m / "policy" for m in members] if a.policies else []):
         if not need.exists():
             raise SystemExit(f"{need} does not exist: is {a.sweep} a finished, evaluated sweep?")
     if not members:
@@ -43,6 +46,8 @@ def main() -> None:
         for f in sorted((m / "eval" / a.controller).iterdir()):
             if f.suffix in (".csv", ".md"):
                 shutil.copy2(f, dest / f.name)
+        if a.policies:
+            shutil.copytree(m / "policy", dest / "policy")
     print(f"published {a.sweep} ({len(members)} members) -> {out}")
 
 
