@@ -83,6 +83,11 @@ def degradation(grid: dict, condition: str, nominal: float) -> float:
     return statistics.fmean(diffs)
 
 
+def level_mae(grid: dict, condition: str, nominal: float) -> float:
+    """Mean MAE over the kind's off-nominal levels and the joints (what a user of the policy sees there)."""
+    return statistics.fmean(grid[(c, lv)][j] for (c, lv) in grid if c == condition and lv != nominal for j in JOINTS)
+
+
 def stage_values(policy: str, stage: str) -> list[dict[str, float]] | None:
     """Per seed {joint: MAE} of a stage's overall table, or None when a seed lacks it."""
     folders = [f for pattern in STAGE_FOLDERS[policy] for f in sorted(RESULTS.glob(pattern))]
@@ -121,8 +126,9 @@ def build() -> str:
                              **{j: fmt([v[j] for v in vals]) for j in JOINTS}})
     lines += table(rows, ["stage", "policy", "seeds", *JOINTS]) + [""]
     lines += ["## Degradation per condition kind", "",
-              "Mean over the kind's off-nominal levels and the three joints of (MAE at the level - the seed's "
-              "nominal MAE); `less`: the randomised policy degrades less by more than one SD.", ""]
+              "Degradation: mean over the kind's off-nominal levels and the three joints of (MAE at the level - "
+              "the seed's nominal MAE); `less`: the randomised policy degrades less by more than one SD. "
+              "MAE there: the mean MAE itself over those levels and joints, the error a user would see.", ""]
     rows, verdicts = [], []
     for c in conditions:
         nom = nominal_level(unit[c])
@@ -130,9 +136,12 @@ def build() -> str:
         (mn, sn), (mr, sr) = mean_sd(d["nominal"]), mean_sd(d["randomized"])
         verdict = "less" if mr < mn - max(sn, sr) else "more" if mr > mn + max(sn, sr) else "tie"
         verdicts.append(verdict)
-        rows.append({"condition": c, "nominal": fmt(d["nominal"]), "randomized": fmt(d["randomized"]),
-                     "randomized degrades": verdict})
-    lines += table(rows, ["condition", "nominal", "randomized", "randomized degrades"]) + [""]
+        a = {p: [level_mae(g, c, nom) for g in grids[p]] for p in POLICIES}
+        rows.append({"condition": c, "degradation nominal": fmt(d["nominal"]),
+                     "degradation randomized": fmt(d["randomized"]), "randomized degrades": verdict,
+                     "MAE there nominal": fmt(a["nominal"]), "MAE there randomized": fmt(a["randomized"])})
+    lines += table(rows, ["condition", "degradation nominal", "degradation randomized", "randomized degrades",
+                          "MAE there nominal", "MAE there randomized"]) + [""]
     lines += [f"Kinds where the randomised policy degrades less: {verdicts.count('less')} of {len(conditions)}; "
               f"more: {verdicts.count('more')}; ties: {verdicts.count('tie')}.", ""]
     lines += ["## Every level (hip / knee / ankle)", ""]
