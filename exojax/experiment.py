@@ -173,6 +173,11 @@ class ExperimentConfig:
             raise ValueError(f"name = {self.name!r}: use letters, digits and _ . + - (it names the run folder)")
         if not 0 <= self.seed < 2**32:
             raise ValueError(f"seed = {self.seed}: must be in [0, 2^32)")
+        agent = self.agent
+        if getattr(agent, "scheduled", False) and agent.schedule_env_steps == 0:
+            # The agent's lr / noise schedules end with the run: its length is train.num_env_steps
+            # (written into the resolved config, so a resumed or reloaded run keeps the same schedule).
+            object.__setattr__(self, "agent", agent.replace(schedule_env_steps=self.train.num_env_steps))
 
     def replace(self, **changes: Any) -> "ExperimentConfig":
         """A copy with some top-level fields changed (validated)."""

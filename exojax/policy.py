@@ -1,6 +1,8 @@
 """Numpy-only loader of exported policies (no jax import): `load(folder) -> Policy`.
 
-`policy(obs)` -> action in [-1, 1] (obs of shape (obs_size,) or (batch, obs_size));
+`policy(obs)` -> action in [-1, 1] (obs of shape (obs_size,) or (batch, obs_size)); hidden
+layers are relu(x @ kernel + bias), or with the manifest's `network.layer_norm`
+relu(LayerNorm(x @ kernel + bias)) (learned scale and bias, the manifest's epsilon);
 `policy.torque(obs)` -> action * action scale (e.g. N m per exo joint). The manifest's
 other fields (observation layout, ...) are in `policy.manifest`.
 
@@ -48,7 +50,8 @@ def apply_prior(prior: dict[str, Any], obs: Any, residual: Any, xp: Any = np) ->
 
 
 class Policy:
-    """A deterministic MLP actor: relu hidden layers, tanh output, optional obs normalisation."""
+    """A deterministic MLP actor: relu hidden layers (optionally layer-normed), tanh output, optional obs
+    normalisation."""
 
     def __init__(self, manifest: dict[str, Any], arrays: dict[str, np.ndarray], folder: Path | None = None) -> None:
         self.manifest = manifest
@@ -58,6 +61,12 @@ class Policy:
         self.action_size = int(net["action_size"])
         self.layers = [(np.asarray(arrays[f"layer_{i}_kernel"], np.float64), np.asarray(arrays[f"layer_{i}_bias"],
                         np.float64)) for i in range(int(net["n_layers"]))]
+        # LayerNorm (scale, bias) per hidden layer; empty for a plain MLP
+        self.layer_norm = bool(net.get("layer_norm", False))
+        self.ln_epsilon = float(net.get("layer_norm_epsilon", 1e-6))
+        self.norms = [(np.asarray(arrays[f"layer_{i}_ln_scale"], np.float64),
+                       np.asarray(arrays[f"layer_{i}_ln_bias"], np.float64))
+                      for i in range(len(self.layers) - 1)] if self.layer_norm else []
         norm = manifest["obs_normalization"]
         self.normalize = bool(norm["enabled"])
         self.obs_mean = np.asarray(arrays["obs_mean"], np.float64)
@@ -82,8 +91,11 @@ class Policy:
             raise ValueError(f"observation has {x.shape[-1]} entries, the policy expects {self.obs_size}")
         if self.normalize:
             x = np.clip((x - self.obs_mean) / self.obs_std, -self.obs_clip, self.obs_clip)
-        for kernel, bias in self.layers[:-1]:
-            x = np.maximum(x @ kernel + bias, 0.0)
+        for i, (kernel, bias) in enumerate(self.layers[:-1]):
+            x = x @ kernel + bias
+            if self.layer_norm:
+                x = layer_norm(x, *self.norms[i], self.ln_epsilon)
+            x = np.maximum(x, 0.0)
         kernel, bias = self.layers[-1]
         action = np.tanh(x @ kernel + bias)
         if self.prior is not None:
@@ -94,6 +106,13 @@ class Policy:
         """Physical command: action * action scale (N m for the exo policy; through the driver's
         action curve for an impedance policy)."""
         return action_curve(self(obs), self.action_expo) * self.action_scale
+
+
+def layer_norm(x: Any, scale: Any, bias: Any, epsilon: float, xp: Any = np) -> Any:
+    """LayerNorm over the last axis (flax.linen.LayerNorm's): scale (x - mean) / sqrt(var + eps) + bias."""
+    mean = xp.mean(x, axis=-1, keepdims=True)
+    var = xp.mean(xp.square(x - mean), axis=-1, keepdims=True)
+    return scale * (x - mean) / xp.sqrt(var + epsilon) + bias
 
 
 def action_curve(a: Any, e: float) -> Any:

@@ -159,6 +159,9 @@ def _member_params(pol: np_policy.Policy) -> dict:
         "clip": jnp.asarray(pol.obs_clip, jnp.float32),
         "normalize": jnp.asarray(pol.normalize),
     }
+    if pol.layer_norm:
+        params["norms"] = [(jnp.asarray(s, jnp.float32), jnp.asarray(b, jnp.float32)) for s, b in pol.norms]
+        params["ln_epsilon"] = jnp.asarray(pol.ln_epsilon, jnp.float32)
     if pol.prior is not None:
         params["prior"] = np_policy.prior_arrays(pol.prior, jnp, jnp.float32)
     return params
@@ -189,8 +192,11 @@ def actor_forward(params: dict, obs: jax.Array) -> jax.Array:
     x = obs.astype(jnp.float32)
     normed = jnp.clip((x - params["mean"]) / params["std"], -params["clip"], params["clip"])
     x = jnp.where(params["normalize"], normed, x)
-    for kernel, bias in params["layers"][:-1]:
-        x = jax.nn.relu(x @ kernel + bias)
+    for i, (kernel, bias) in enumerate(params["layers"][:-1]):
+        x = x @ kernel + bias
+        if "norms" in params:  # the same LayerNorm as the numpy loader's
+            x = np_policy.layer_norm(x, *params["norms"][i], params["ln_epsilon"], jnp)
+        x = jax.nn.relu(x)
     kernel, bias = params["layers"][-1]
     action = jnp.tanh(x @ kernel + bias)
     if "prior" in params:  # a residual policy: the same law as the numpy loader's

@@ -53,6 +53,41 @@ class Config:
     batch_size: int = 256
     buffer_size: int = 1_000_000  # paper's 2 M-step run fits half of it; 1 M is DDPG's usual
     warmup_steps: int = 5_000  # env steps (all envs) of uniform random actions, no updates
+    # Learner options beyond the paper (each off by default; off is bitwise the paper's method).
+    # n-step returns: the critic regresses to r_t + ... + gamma^(k-1) r_(t+k-1) + gamma^k Q'(s_(t+k)),
+    # k = n_step, or fewer where the episode ended inside the window (k counts up to and including
+    # its last step; a time limit bootstraps from the final observation, a termination does not).
+    # Rewards propagate k times faster, at the price of a bias from the exploration actions inside
+    # the window (no off-policy correction, as in FastTD3); 3 is the usual choice. Built on
+    # insertion from a per-env window of the last n_step - 1 transitions kept in the train state,
+    # so each transition reaches the buffer n_step - 1 iterations after it happened.
+    n_step: int = 1
+    # LayerNorm after every hidden Dense (before the ReLU) in actor and critic: keeps the critic's
+    # features bounded, which lets it train at a higher UTD without diverging (CrossQ, FastTD3).
+    # The export manifest carries it and the numpy loader reproduces it.
+    layer_norm: bool = False
+    # Per-env exploration sigma [lo, hi]: each env draws its sigma uniformly from the range once,
+    # from the run's key (stream "sigma"), and keeps it for the whole run, so the batch explores at
+    # several noise levels at once (FastTD3) instead of one hand-tuned sigma. Replaces noise_sigma
+    # (which then has no effect, also in sweeps); a noise schedule multiplies it.
+    noise_sigma_range: tuple[float, float] | None = None
+    # Schedules over the run: "constant" (off), "linear" or "cosine" decay from the initial value to
+    # floor x initial at `schedule_env_steps`, held there after. The learning-rate factor follows the
+    # gradient-update count (both networks), the noise factor the env-step count (it scales sigma,
+    # or the per-env sigmas). A decaying step size and noise trade early progress for a quieter
+    # final policy.
+    lr_schedule: Literal["constant", "linear", "cosine"] = "constant"
+    lr_floor: float = 0.1  # fraction of actor_lr / critic_lr at schedule_env_steps
+    noise_schedule: Literal["constant", "linear", "cosine"] = "constant"
+    noise_floor: float = 0.1  # sigma multiplier at schedule_env_steps
+    # The run length the schedules decay over, in env steps over all envs. 0 = unset: an
+    # experiment fills it with train.num_env_steps; a schedule needs it > 0 when the agent is used
+    # directly (pass the num_env_steps given to `ddpg.train`).
+    schedule_env_steps: int = 0
+    # Decoupled weight decay (AdamW, Loshchilov & Hutter 2019) on every actor and critic parameter:
+    # p <- p - lr (adam_step + weight_decay p). 0 = plain Adam. Pulls unused weights toward zero, a
+    # mild regulariser against critic over-fitting to the replay data.
+    weight_decay: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("actor_hidden", "critic_hidden"):
@@ -73,8 +108,38 @@ class Config:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
         if self.exploration not in ("gaussian", "ou"):
             raise ValueError(f"exploration must be 'gaussian' or 'ou', got {self.exploration!r}")
+        if not 1 <= self.n_step <= 5:
+            raise ValueError(f"n_step must be in [1, 5], got {self.n_step}")
+        if self.noise_sigma_range is not None:
+            r = tuple(float(x) for x in self.noise_sigma_range)
+            if len(r) != 2 or not 0.0 <= r[0] <= r[1]:
+                raise ValueError(f"noise_sigma_range must be [lo, hi] with 0 <= lo <= hi, got {list(r)}")
+            object.__setattr__(self, "noise_sigma_range", r)  # a list from Python code: keep Config hashable
+        for name in ("lr_schedule", "noise_schedule"):
+            if getattr(self, name) not in SCHEDULES:
+                raise ValueError(f"{name} must be one of {', '.join(SCHEDULES)}, got {getattr(self, name)!r}")
+        for name in ("lr_floor", "noise_floor"):
+            v = getattr(self, name)
+            if not 0.0 <= v <= 1.0:
+                raise ValueError(f"{name} must be in [0, 1], got {v}")
+        for name in ("schedule_env_steps", "weight_decay"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
         if self.buffer_size < self.num_envs:
             raise ValueError(f"buffer_size ({self.buffer_size}) must be >= num_envs ({self.num_envs})")
+
+    @property
+    def scheduled(self) -> bool:
+        """True when a learning-rate or noise schedule is on (they need `schedule_env_steps`)."""
+        return self.lr_schedule != "constant" or self.noise_schedule != "constant"
+
+    def check_schedule(self) -> None:
+        """Raise ValueError when a schedule is on but its length `schedule_env_steps` is unset."""
+        if self.scheduled and self.schedule_env_steps < 1:
+            on = [n for n in ("lr_schedule", "noise_schedule") if getattr(self, n) != "constant"]
+            raise ValueError(f"{' and '.join(on)} {'needs' if len(on) == 1 else 'need'} schedule_env_steps > 0 "
+                             "(the run length in env steps; "
+                             "an experiment sets it from train.num_env_steps)")
 
     @property
     def utd(self) -> float:
@@ -85,6 +150,8 @@ class Config:
         """A copy with some fields changed (validated)."""
         return dataclasses.replace(self, **changes)
 
+
+SCHEDULES: tuple[str, ...] = ("constant", "linear", "cosine")
 
 # Scalars carried as arrays in the train state, vmappable in a sweep.
 SWEEPABLE: tuple[str, ...] = (

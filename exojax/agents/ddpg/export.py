@@ -1,9 +1,11 @@
 """Policy export: a folder with `actor.npz` (plain arrays, no pickle) and `manifest.json`.
 
 manifest.json: format/version, network (obs_size, action_size, hidden widths, activation
-"relu", output "tanh", layer order), obs_normalization (enabled, mean, std, clip), action
-(scale per action, unit, names) and whatever the env passes in `manifest_extra` (e.g. the
-observation layout) as further top-level keys. `exojax.policy.load` reads it with numpy only.
+"relu", output "tanh", layer order; `layer_norm` and its epsilon when the hidden layers are
+Dense -> LayerNorm -> ReLU, with arrays layer_<i>_ln_scale / _ln_bias), obs_normalization
+(enabled, mean, std, clip), action (scale per action, unit, names) and whatever the env
+passes in `manifest_extra` (e.g. the observation layout) as further top-level keys.
+`exojax.policy.load` reads it with numpy only.
 """
 
 from __future__ import annotations
@@ -35,9 +37,11 @@ def policy_contents(params: Any, config: Config, *, manifest_extra: dict[str, An
         raise TypeError(f"export_policy needs Params or a TrainResult, got {type(params).__name__}")
     host = jax.tree.map(np.asarray, jax.device_get(params))
     layers = networks.actor_layers(config.actor_hidden)
+    norms = networks.norm_layers(config.actor_hidden, config.layer_norm)
     p = host.actor["params"]
-    if set(p) != set(layers):
-        raise ValueError(f"actor params have layers {sorted(p)}, config.actor_hidden implies {layers}")
+    if set(p) != set(layers) | set(norms):
+        raise ValueError(f"actor params have layers {sorted(p)}, config.actor_hidden and layer_norm imply "
+                         f"{layers + norms}")
     if p[layers[0]]["kernel"].ndim != 2:
         raise ValueError("export_policy needs one member's unreplicated params (kernel with 2 dims); "
                          "use TrainResult.params or SweepResult.member_params(i)")
@@ -55,12 +59,21 @@ def policy_contents(params: Any, config: Config, *, manifest_extra: dict[str, An
     for i, name in enumerate(layers):
         arrays[f"layer_{i}_kernel"] = np.asarray(p[name]["kernel"], np.float32)
         arrays[f"layer_{i}_bias"] = np.asarray(p[name]["bias"], np.float32)
+    for i, name in enumerate(norms):
+        arrays[f"layer_{i}_ln_scale"] = np.asarray(p[name]["scale"], np.float32)
+        arrays[f"layer_{i}_ln_bias"] = np.asarray(p[name]["bias"], np.float32)
+    network = {"obs_size": obs_size, "action_size": action_size, "hidden": [int(w) for w in config.actor_hidden],
+               "activation": "relu", "output_activation": "tanh", "n_layers": len(layers),
+               "arrays": "layer_<i>_kernel (in, out), layer_<i>_bias (out,); y = x @ kernel + bias"}
+    if norms:  # only when on: a plain MLP's manifest is unchanged
+        network |= {"layer_norm": True, "layer_norm_epsilon": networks.LN_EPSILON,
+                    "layer_norm_formula": "hidden layer i: relu(ln_scale * (y - mean(y)) / sqrt(var(y) + epsilon) "
+                                          "+ ln_bias), mean and var over the layer's units; arrays "
+                                          "layer_<i>_ln_scale, layer_<i>_ln_bias (out,)"}
     arrays["obs_mean"], arrays["obs_std"] = mean, std
     manifest: dict[str, Any] = {
         "format": FORMAT, "version": VERSION,
-        "network": {"obs_size": obs_size, "action_size": action_size, "hidden": [int(w) for w in config.actor_hidden],
-                    "activation": "relu", "output_activation": "tanh", "n_layers": len(layers),
-                    "arrays": "layer_<i>_kernel (in, out), layer_<i>_bias (out,); y = x @ kernel + bias"},
+        "network": network,
         "obs_normalization": {"enabled": enabled, "mean": mean.tolist(), "std": std.tolist(),
                               "clip": float(config.obs_clip), "formula": "clip((obs - mean) / std, -clip, clip)"},
         "action": {"range": [-1.0, 1.0], "scale": scale.tolist(), "unit": action_unit, "names": names},

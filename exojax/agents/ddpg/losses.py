@@ -2,7 +2,8 @@
 
 Critic: regress Q(s, a) to y = r + gamma (1 - terminated) min_i Q'_i(s', a'), with
 a' = mu'(s') (+ clipped Gaussian smoothing noise for TD3). Truncated transitions bootstrap
-(their s' is the finished episode's final observation), terminated ones do not.
+(their s' is the finished episode's final observation), terminated ones do not. n-step
+transitions carry their own `discount` gamma^k (r is then the discounted k-step sum).
 Actor: deterministic policy gradient, maximise Q_1(s, mu(s)).
 Gradients are averaged over devices with pmean, so parameters stay identical everywhere.
 """
@@ -22,6 +23,13 @@ from exojax.agents.ddpg.normalizer import RunningStats, normalize
 ADAM = optax.scale_by_adam(b1=0.9, b2=0.999, eps=1e-8)
 
 
+def optimizer(weight_decay: float = 0.0) -> optax.GradientTransformation:
+    """The direction of each step (the caller applies -lr): Adam, or AdamW's decoupled decay on top."""
+    if weight_decay == 0.0:
+        return ADAM  # the plain Adam state, so runs without decay are unchanged
+    return optax.chain(ADAM, optax.add_decayed_weights(weight_decay))
+
+
 def critic_loss(critic_params: Any, target_actor_params: Any, target_critic_params: Any, batch: dict[str, jax.Array],
                 key: jax.Array, hp: dict[str, jax.Array], *, actor: networks.Actor, critic: networks.Critic,
                 stats: RunningStats | None, obs_clip: float) -> tuple[jax.Array, dict[str, jax.Array]]:
@@ -33,7 +41,8 @@ def critic_loss(critic_params: Any, target_actor_params: Any, target_critic_para
                      -hp["target_noise_clip"], hp["target_noise_clip"])
     next_action = jnp.clip(next_action + noise, -1.0, 1.0)
     q_next = jnp.min(networks.apply_critics(critic, target_critic_params, next_obs, next_action), axis=0)
-    target = batch["reward"] + hp["gamma"] * (1.0 - batch["terminated"]) * q_next
+    discount = batch["discount"] if "discount" in batch else hp["gamma"]
+    target = batch["reward"] + discount * (1.0 - batch["terminated"]) * q_next
     target = jax.lax.stop_gradient(target)
     q = networks.apply_critics(critic, critic_params, obs, batch["action"])
     loss = jnp.sum(jnp.mean(jnp.square(q - target[None]), axis=1))
@@ -48,9 +57,10 @@ def actor_loss(actor_params: Any, critic_params: Any, batch: dict[str, jax.Array
     return -jnp.mean(q)
 
 
-def adam_step(params: Any, opt_state: Any, grads: Any, lr: jax.Array) -> tuple[Any, Any]:
-    """One Adam step with learning rate `lr` (a traced scalar, so sweeps can vmap it)."""
-    updates, opt_state = ADAM.update(grads, opt_state, params)
+def adam_step(params: Any, opt_state: Any, grads: Any, lr: jax.Array, opt: optax.GradientTransformation = ADAM
+              ) -> tuple[Any, Any]:
+    """One Adam (or `opt`, e.g. AdamW) step with learning rate `lr` (a traced scalar, so sweeps can vmap it)."""
+    updates, opt_state = opt.update(grads, opt_state, params)
     params = jax.tree.map(lambda p, u: p - lr * u, params, updates)
     return params, opt_state
 

@@ -5,6 +5,8 @@ Critic: concat(obs, action) -> hidden ReLU layers -> Dense(1) (linear Q). Twin c
 (TD3) are the same module with parameters stacked on a leading axis of length 2, applied
 with `jax.vmap`, so one code path serves 1 or 2 critics. Final layers start at
 U(-3e-3, 3e-3) (Lillicrap et al. 2016) so initial actions and Q values are near zero.
+With `layer_norm`, every hidden layer is Dense -> LayerNorm (`ln_<i>`, flax defaults: epsilon
+1e-6, learned scale and bias) -> ReLU.
 """
 
 from __future__ import annotations
@@ -23,17 +25,29 @@ def _small_uniform(scale: float = 3e-3):
     return init
 
 
+LN_EPSILON = 1e-6  # flax.linen.LayerNorm's default, written into exported manifests
+
+
+def _trunk(x: jax.Array, hidden: Sequence[int], layer_norm: bool) -> jax.Array:
+    """Hidden layers (call inside a compact module): Dense [-> LayerNorm] -> ReLU each."""
+    for i, width in enumerate(hidden):
+        x = nn.Dense(width, name=f"hidden_{i}")(x)
+        if layer_norm:
+            x = nn.LayerNorm(epsilon=LN_EPSILON, name=f"ln_{i}")(x)
+        x = nn.relu(x)
+    return x
+
+
 class Actor(nn.Module):
     """Deterministic policy mu(obs) in [-1, 1]^action_size."""
 
     hidden: Sequence[int]
     action_size: int
+    layer_norm: bool = False
 
     @nn.compact
     def __call__(self, obs: jax.Array) -> jax.Array:
-        x = obs
-        for i, width in enumerate(self.hidden):
-            x = nn.relu(nn.Dense(width, name=f"hidden_{i}")(x))
+        x = _trunk(obs, self.hidden, self.layer_norm)
         return jnp.tanh(nn.Dense(self.action_size, kernel_init=_small_uniform(), name="out")(x))
 
 
@@ -41,18 +55,22 @@ class Critic(nn.Module):
     """Q(obs, action), a scalar per row."""
 
     hidden: Sequence[int]
+    layer_norm: bool = False
 
     @nn.compact
     def __call__(self, obs: jax.Array, action: jax.Array) -> jax.Array:
-        x = jnp.concatenate([obs, action], axis=-1)
-        for i, width in enumerate(self.hidden):
-            x = nn.relu(nn.Dense(width, name=f"hidden_{i}")(x))
+        x = _trunk(jnp.concatenate([obs, action], axis=-1), self.hidden, self.layer_norm)
         return nn.Dense(1, kernel_init=_small_uniform(), name="out")(x)[..., 0]
 
 
 def actor_layers(hidden: Sequence[int]) -> list[str]:
     """Dense layer names of the actor, input to output (the order `export` writes)."""
     return [f"hidden_{i}" for i in range(len(hidden))] + ["out"]
+
+
+def norm_layers(hidden: Sequence[int], layer_norm: bool) -> list[str]:
+    """LayerNorm names of a network (one per hidden layer with `layer_norm`, else none)."""
+    return [f"ln_{i}" for i in range(len(hidden))] if layer_norm else []
 
 
 def init_critics(critic: Critic, key: jax.Array, n: int, obs_size: int, action_size: int) -> Any:
@@ -69,9 +87,9 @@ def apply_critics(critic: Critic, params: Any, obs: jax.Array, action: jax.Array
 
 
 def network_spec(obs_size: int, action_size: int, actor_hidden: Sequence[int], critic_hidden: Sequence[int],
-                 n_critics: int) -> dict[str, Any]:
+                 n_critics: int, layer_norm: bool = False) -> dict[str, Any]:
     """JSON-able description of both networks (saved next to params and in exports)."""
-    return {
+    spec = {
         "obs_size": int(obs_size),
         "action_size": int(action_size),
         "actor": {"hidden": [int(w) for w in actor_hidden], "activation": "relu", "output_activation": "tanh",
@@ -79,3 +97,7 @@ def network_spec(obs_size: int, action_size: int, actor_hidden: Sequence[int], c
         "critic": {"hidden": [int(w) for w in critic_hidden], "activation": "relu", "output_activation": "linear",
                    "inputs": "concat(obs, action)", "count": int(n_critics)},
     }
+    if layer_norm:  # only when on, so the spec of a plain MLP stays as it was
+        for net in ("actor", "critic"):
+            spec[net] |= {"layer_norm": True, "layer_norm_epsilon": LN_EPSILON}
+    return spec

@@ -2,8 +2,8 @@
 
 Every leaf of a `TrainState` carries a leading axis of local devices (the trainer is a
 `jax.pmap` over them; a sweep adds a member axis after it). Parameters, optimiser states,
-normaliser, hparams and counters are identical on every device; env states, OU noise and
-replay-buffer shards differ per device.
+normaliser, hparams and counters are identical on every device; env states, OU noise,
+per-env exploration sigmas, n-step windows and replay-buffer shards differ per device.
 """
 
 from __future__ import annotations
@@ -17,16 +17,16 @@ import numpy as np
 from flax import struct
 
 from exojax.agents.ddpg import buffer as buffer_lib
-from exojax.agents.ddpg import networks
+from exojax.agents.ddpg import networks, nstep
 from exojax.agents.ddpg import normalizer as norm_lib
 from exojax.agents.ddpg.config import SWEEPABLE, Config
-from exojax.agents.ddpg.losses import ADAM
+from exojax.agents.ddpg.losses import optimizer
 from exojax.agents.wrappers import AutoResetWrapper, has_autoreset
 
 AXIS = "devices"
 # Key streams: fold_in(root, constant). Fixed constants (not a split count), so adding a new
 # consumer never shifts the others.
-STREAMS: dict[str, int] = {"init": 1, "env": 2, "explore": 3, "buffer": 4, "target_noise": 5}
+STREAMS: dict[str, int] = {"init": 1, "env": 2, "explore": 3, "buffer": 4, "target_noise": 5, "sigma": 6}
 
 
 @struct.dataclass
@@ -56,6 +56,10 @@ class TrainState:
     env_steps: jax.Array  # int32, env steps done over all envs and devices
     updates: jax.Array  # int32, gradient updates done
     episodes: jax.Array  # int32, episodes completed over all envs
+    # Optional parts, None (no leaves) when their option is off, so a state without them is the
+    # same pytree as before they existed (and its checkpoints restore unchanged).
+    explore_sigma: jax.Array | None = None  # (envs on this device,) per-env sigma (noise_sigma_range)
+    window: dict[str, jax.Array] | None = None  # the last n_step - 1 steps per env (exojax.agents.ddpg.nstep)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -100,7 +104,9 @@ def prepare_env(env: Any) -> Any:
 
 def modules(config: Config, action_size: int) -> tuple[networks.Actor, networks.Critic]:
     """The flax actor and critic modules of `config`."""
-    return networks.Actor(tuple(config.actor_hidden), action_size), networks.Critic(tuple(config.critic_hidden))
+    ln = config.layer_norm
+    return (networks.Actor(tuple(config.actor_hidden), action_size, layer_norm=ln),
+            networks.Critic(tuple(config.critic_hidden), layer_norm=ln))
 
 
 def n_critics(config: Config) -> int:
@@ -149,13 +155,20 @@ def init_device(env: Any, config: Config, lay: Layout, key: jax.Array, hparams: 
     params = Params(actor=actor_params, critic=critic_params, target_actor=actor_params, target_critic=critic_params,
                     normalizer=norm_lib.init(obs_size))
     zero = jnp.zeros((), jnp.int32)
+    sigma = None
+    if config.noise_sigma_range is not None:  # fixed per env for the run: drawn once from the "sigma" stream
+        lo, hi = config.noise_sigma_range
+        sigma = jax.random.uniform(jax.random.fold_in(streams["sigma"], dev), (lay.envs_per_device,),
+                                   jnp.float32, lo, hi)
+    window = nstep.init(config.n_step, lay.envs_per_device, obs_size, action_size) if config.n_step > 1 else None
+    opt = optimizer(config.weight_decay)
     return TrainState(
-        params=params, actor_opt=ADAM.init(actor_params), critic_opt=ADAM.init(critic_params), env_state=env_state,
-        buffer=buffer_lib.init(lay.capacity_per_device, obs_size, action_size),
+        params=params, actor_opt=opt.init(actor_params), critic_opt=opt.init(critic_params), env_state=env_state,
+        buffer=buffer_lib.init(lay.capacity_per_device, obs_size, action_size, discount=config.n_step > 1),
         ou=jnp.zeros((lay.envs_per_device, action_size), jnp.float32),
         keys={k: streams[k] for k in ("explore", "buffer", "target_noise")},
         hparams={k: jnp.asarray(v, jnp.float32) for k, v in hparams.items()},
-        iteration=zero, env_steps=zero, updates=zero, episodes=zero)
+        iteration=zero, env_steps=zero, updates=zero, episodes=zero, explore_sigma=sigma, window=window)
 
 
 def init(env: Any, config: Config, seed: int | jax.Array, *, devices: Sequence[Any] | None = None) -> TrainState:

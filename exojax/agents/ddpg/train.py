@@ -23,7 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from exojax.agents.ddpg import buffer as buffer_lib
-from exojax.agents.ddpg import losses, networks, noise
+from exojax.agents.ddpg import losses, networks, noise, nstep, schedules
 from exojax.agents.ddpg import normalizer as norm_lib
 from exojax.agents.ddpg.config import Config
 from exojax.agents.ddpg.state import (AXIS, Layout, Params, TrainState, env_sizes, init, make_layout, modules,
@@ -41,7 +41,15 @@ def make_iteration(env: Any, config: Config, lay: Layout, trace_counter: list[in
     clip = config.obs_clip
     use_norm = config.normalize_observations
     G = config.updates_per_iteration
-    always_update = config.warmup_steps <= config.num_envs  # past warm-up after the first step
+    n_step = config.n_step
+    # past warm-up after the first step (n-step: the first transitions arrive at iteration n_step - 1)
+    always_update = config.warmup_steps <= config.num_envs and n_step == 1
+    opt = losses.optimizer(config.weight_decay)
+    lr_factor = schedules.lr_factor(config)  # None: constant, the lr is exactly hp's
+    noise_factor = schedules.noise_factor(config)
+
+    def lr(hp: dict[str, jax.Array], name: str, n_upd: jax.Array) -> jax.Array:
+        return hp[name] if lr_factor is None else hp[name] * lr_factor(n_upd)
 
     def update_once(carry: tuple, g: jax.Array, *, buf: buffer_lib.Buffer, stats: Any, k_buf: jax.Array,
                     k_tn: jax.Array, hp: dict[str, jax.Array]) -> tuple[tuple, dict[str, jax.Array]]:
@@ -50,13 +58,15 @@ def make_iteration(env: Any, config: Config, lay: Layout, trace_counter: list[in
         (closs, aux), cgrads = jax.value_and_grad(losses.critic_loss, has_aux=True)(
             params.critic, params.target_actor, params.target_critic, batch, jax.random.fold_in(k_tn, g), hp,
             actor=actor, critic=critic, stats=stats, obs_clip=clip)
-        critic_p, copt = losses.adam_step(params.critic, copt, losses.pmean(cgrads, AXIS), hp["critic_lr"])
+        critic_p, copt = losses.adam_step(params.critic, copt, losses.pmean(cgrads, AXIS), lr(hp, "critic_lr", n_upd),
+                                          opt)
 
         def actor_and_targets(args: tuple) -> tuple[tuple, jax.Array, jax.Array]:
             actor_p, aopt_, t_actor, t_critic = args
             aloss, agrads = jax.value_and_grad(losses.actor_loss)(actor_p, critic_p, batch, actor=actor,
                                                                   critic=critic, stats=stats, obs_clip=clip)
-            actor_p, aopt_ = losses.adam_step(actor_p, aopt_, losses.pmean(agrads, AXIS), hp["actor_lr"])
+            actor_p, aopt_ = losses.adam_step(actor_p, aopt_, losses.pmean(agrads, AXIS), lr(hp, "actor_lr", n_upd),
+                                              opt)
             t_actor = losses.soft_update(t_actor, actor_p, hp["tau"])
             t_critic = losses.soft_update(t_critic, critic_p, hp["tau"])
             return (actor_p, aopt_, t_actor, t_critic), aloss, jnp.ones((), jnp.float32)
@@ -87,11 +97,14 @@ def make_iteration(env: Any, config: Config, lay: Layout, trace_counter: list[in
         obs = state.env_state.obs
         mu = actor.apply(p.actor, norm_lib.normalize(stats, obs, clip))
         ou = state.ou
+        sigma = hp["noise_sigma"] if state.explore_sigma is None else state.explore_sigma[:, None]
+        if noise_factor is not None:
+            sigma = sigma * noise_factor(state.env_steps)
         if config.exploration == "ou":
-            ou = noise.ou_step(k_noise, ou, hp["noise_sigma"], config.ou_theta, config.ou_dt)
+            ou = noise.ou_step(k_noise, ou, sigma, config.ou_theta, config.ou_dt)
             act = jnp.clip(mu + ou, -1.0, 1.0)
         else:
-            act = noise.gaussian(k_noise, mu, hp["noise_sigma"])
+            act = noise.gaussian(k_noise, mu, sigma)
         random_act = jax.random.uniform(k_random, act.shape, minval=-1.0, maxval=1.0)
         act = jnp.where(state.env_steps < config.warmup_steps, random_act, act)
 
@@ -101,9 +114,15 @@ def make_iteration(env: Any, config: Config, lay: Layout, trace_counter: list[in
             else jnp.zeros_like(done)
         terminated = done * (1.0 - trunc)
         reward = jnp.asarray(nstate.reward, jnp.float32)
-        buf = buffer_lib.insert(state.buffer, {
-            "obs": obs, "action": act, "reward": reward, "next_obs": nstate.info["final_obs"],
-            "terminated": terminated, "truncated": trunc})
+        step = {"obs": obs, "action": act, "reward": reward, "next_obs": nstate.info["final_obs"],
+                "terminated": terminated, "truncated": trunc}
+        window = state.window
+        if n_step == 1:
+            buf = buffer_lib.insert(state.buffer, step)
+        else:  # insert the n-step transition of the window's oldest step, once the window is full
+            window, rows = nstep.push(window, {**step, "done": done}, hp["gamma"])
+            buf = jax.lax.cond(state.iteration >= n_step - 1, lambda b: buffer_lib.insert(b, rows), lambda b: b,
+                               state.buffer)
         if config.exploration == "ou":
             ou = noise.ou_reset(ou, done)
         normalizer = norm_lib.update(p.normalizer, obs, AXIS) if use_norm else p.normalizer
@@ -130,7 +149,10 @@ def make_iteration(env: Any, config: Config, lay: Layout, trace_counter: list[in
         if always_update:
             carry, um = do_updates(carry)
         else:
-            carry, um = jax.lax.cond(env_steps >= config.warmup_steps, do_updates, no_updates, carry)
+            ready = env_steps >= config.warmup_steps
+            if n_step > 1:
+                ready = ready & (state.iteration >= n_step - 1)
+            carry, um = jax.lax.cond(ready, do_updates, no_updates, carry)
         p, aopt, copt, updates = carry
 
         ep_done = jnp.asarray(nstate.info["episode_done"], jnp.float32)
@@ -141,7 +163,7 @@ def make_iteration(env: Any, config: Config, lay: Layout, trace_counter: list[in
         for k, v in nstate.info["episode"].items():
             m[f"episode_sum/{k}"] = psum(jnp.asarray(v, jnp.float32) * ep_done)
         new = state.replace(params=p, actor_opt=aopt, critic_opt=copt, env_state=nstate, buffer=buf, ou=ou,
-                            iteration=state.iteration + 1, env_steps=env_steps, updates=updates,
+                            window=window, iteration=state.iteration + 1, env_steps=env_steps, updates=updates,
                             episodes=state.episodes + n_ep.astype(jnp.int32))
         return new, m
 
