@@ -132,6 +132,7 @@ def test_nstep_rows_in_the_buffer(length, terminal, expected):
     np.testing.assert_array_equal(buf.data["next_obs"][:n, 0], np.full(n, length))
 
 
+@pytest.mark.slow
 def test_nstep_learns_the_discounted_return():
     """A time limit never terminates: Q = 1 / (1 - gamma) with n-step targets too."""
     cfg = ddpg.Config(actor_hidden=(32, 32), critic_hidden=(32, 32), num_envs=8, updates_per_iteration=8,
