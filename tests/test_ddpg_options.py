@@ -193,7 +193,7 @@ def test_schedule_factors_and_update_count():
 
 
 def test_lr_schedule_reaches_its_floor_and_noise_schedule_too():
-    """With floors 0 the online networks stop changing and exploration stops once the schedules end."""
+    """With floors 0 the online networks (nearly) stop changing and exploration stops once the schedules end."""
     cfg = BASE.replace(lr_schedule="linear", lr_floor=0.0, noise_schedule="cosine", noise_floor=0.0,
                        schedule_env_steps=64, warmup_steps=0)
     env = ProbeEnv("action_reward")
@@ -202,9 +202,14 @@ def test_lr_schedule_reaches_its_floor_and_noise_schedule_too():
     snaps = []
     for _ in range(6):
         state, _ = chunk(state)
-        snaps.append(jax.device_get((state.params.actor, state.params.critic, state.buffer)))
-    assert not _leaves_equal(snaps[1][:2], snaps[2][:2])  # still learning before the end
-    assert _leaves_equal(snaps[4][:2], snaps[5][:2])  # lr 0 from the schedule's end on
+        # copies: the next chunk donates the state, whose memory host views could share
+        snaps.append(jax.tree.map(np.array, jax.device_get((state.params.actor, state.params.critic, state.buffer))))
+    def change(a, b):
+        return max(float(np.max(np.abs(x - y))) for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)))
+
+    assert change(snaps[1][:2], snaps[2][:2]) > 1e-4  # still learning before the end
+    # lr ~0 from the schedule's end on (XLA may divide by multiplying with a reciprocal: not exactly 0)
+    assert change(snaps[4][:2], snaps[5][:2]) < 1e-7
     # actions after the end are the deterministic actor's: rows of the last chunk vs mu(obs)
     actor, _ = modules(cfg, 1)
     buf = jax.tree.map(lambda x: np.asarray(x)[0], snaps[5][2])
@@ -295,7 +300,7 @@ def test_weight_decay_is_adamw():
 
 def test_all_options_reproducible_and_resume_through_train(tmp_path: Path):
     env = ProbeEnv("constant", horizon=5)
-    kw = dict(seed=3, iterations_per_chunk=8)
+    kw = dict(seed=3, iterations_per_chunk=10)  # the half run ends on a chunk boundary: same metrics rows
     full = ddpg.train(env, ALL, num_env_steps=STEPS, **kw)
     again = ddpg.train(env, ALL, num_env_steps=STEPS, **kw)
     assert _leaves_equal(full.state, again.state)
