@@ -249,6 +249,7 @@ def test_bad_values_name_the_key(table, key):
 
 # ---- reproducibility and resume, one option at a time and all together ----
 
+@pytest.mark.slow  # the default run covers every option at once: test_all_options_reproducible_and_resume_through_train
 @pytest.mark.parametrize("option", sorted(OPTIONS))
 def test_option_reproducible_and_resumes_bitwise(option, tmp_path: Path):
     """Same seed twice -> identical states; 5 chunks, checkpoint, restore, 5 more == 10 straight."""
