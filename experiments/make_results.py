@@ -7,12 +7,14 @@ Reads `docs/results/<entry>/stage{1,2}_overall.csv` (and by-speed tables) writte
 number in the README comes from a file an evaluation wrote.
 
     python experiments/make_results.py --readme
+    python experiments/make_results.py --check   # exit 1 with a diff if either file is stale
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import difflib
 import json
 from pathlib import Path
 
@@ -307,25 +309,53 @@ def build() -> str:
     return "\n".join(out).rstrip() + "\n"
 
 
-def main() -> None:
-    """Write docs/results/summary.md (and the README block with --readme)."""
+def readme_with_block(readme_text: str, block: str, path: Path) -> str:
+    """`readme_text` with the block between the results markers replaced by `block`."""
+    if BEGIN not in readme_text or END not in readme_text:
+        raise SystemExit(f"{path}: missing the markers {BEGIN} / {END}")
+    head, rest = readme_text.split(BEGIN, 1)
+    _, tail = rest.split(END, 1)
+    return head + BEGIN + "\n" + block + END + tail
+
+
+def stale_files() -> list[str]:
+    """Unified diffs (committed -> regenerated) of summary.md and README.md where they are stale."""
+    readme = ROOT / "README.md"
+    summary = RESULTS / "summary.md"
+    want = {summary: build(), readme: readme_with_block(readme.read_text(), readme_block(), readme)}
+    diffs = []
+    for path, text in want.items():
+        have = path.read_text() if path.exists() else ""
+        if have != text:
+            rel = path.relative_to(ROOT) if path.is_relative_to(ROOT) else path
+            diffs.append("".join(difflib.unified_diff(have.splitlines(True), text.splitlines(True),
+                                                      f"{rel} (committed)", f"{rel} (make_results.py)")))
+    return diffs
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Write docs/results/summary.md (and the README block with --readme); --check only compares."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--readme", action="store_true", help="also replace the results block in README.md")
-    a = p.parse_args()
+    p.add_argument("--check", action="store_true",
+                   help="write nothing; exit 1 with a diff if summary.md or the README block is stale")
+    a = p.parse_args(argv)
+    if a.check:
+        diffs = stale_files()
+        for d in diffs:
+            print(d)
+        if diffs:
+            print("stale: run `python experiments/make_results.py --readme`")
+        return 1 if diffs else 0
     text = build()
     (RESULTS / "summary.md").write_text(text)
     print(text)
-    text = readme_block()
     if a.readme:
         readme = ROOT / "README.md"
-        s = readme.read_text()
-        if BEGIN not in s or END not in s:
-            raise SystemExit(f"{readme}: missing the markers {BEGIN} / {END}")
-        head, rest = s.split(BEGIN, 1)
-        _, tail = rest.split(END, 1)
-        readme.write_text(head + BEGIN + "\n" + text + END + tail)
+        readme.write_text(readme_with_block(readme.read_text(), readme_block(), readme))
         print(f"updated {readme}")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())
