@@ -12,13 +12,10 @@ Run: `exojax bench env [--quick]` or `python -m exojax.bench.env`.
 
 from __future__ import annotations
 
-import json
-import os
-import subprocess
 import sys
 import time
 
-from exojax.bench.physics import _fmt, _mjx_subprocess
+from exojax.bench.physics import _fmt, _mjx_subprocess, run_measurement, section_main
 
 BATCHES = (1, 16, 64, 256, 1024)
 QUICK_BATCHES = (1, 64, 256)
@@ -82,29 +79,16 @@ def measure_env(batch: int, nsteps: int, repeats: int = 2, drive: str = "torque"
 
 
 def _env_subprocess(batch: int, nsteps: int, timeout: float, **options) -> dict:
-    env = dict(os.environ)
-    env.setdefault("EXOJAX_HOST_DEVICES", str(os.cpu_count() or 1))
     code = (
-        "import json, sys\n"
-        "from exojax.devices import configure_host_devices\n"
-        "configure_host_devices()\n"
         "from exojax.bench.env import measure_env\n"
         "a = json.loads(sys.argv[1])\n"
         "print('RESULT', json.dumps(measure_env(**a)))\n"
     )
-    arg = json.dumps({"batch": batch, "nsteps": nsteps, **options})
-    failed = {"batch": batch, "devices": 0, "steps_per_s": float("nan"), "compile_s": float("nan"),
-              "finite": False, "n_substeps": 0}
-    try:
-        out = subprocess.run([sys.executable, "-c", code, arg], capture_output=True, text=True,
-                             timeout=timeout, env=env)
-    except subprocess.TimeoutExpired:
-        return {**failed, "error": f"timed out after {timeout:.0f} s"}
-    for line in out.stdout.splitlines():
-        if line.startswith("RESULT "):
-            return json.loads(line[7:])
-    tail = (out.stderr or out.stdout).strip().splitlines()[-1:] or ["no output"]
-    return {**failed, "error": tail[0][:120]}
+    result, error = run_measurement(code, {"batch": batch, "nsteps": nsteps, **options}, timeout)
+    if result is not None:
+        return result
+    return {"batch": batch, "devices": 0, "steps_per_s": float("nan"), "compile_s": float("nan"),
+            "finite": False, "n_substeps": 0, "error": error}
 
 
 def run(quick: bool = False, timeout: float = 240.0, log=print) -> str:
@@ -154,14 +138,7 @@ def run(quick: bool = False, timeout: float = 240.0, log=print) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     """`python -m exojax.bench.env [--quick]`."""
-    import argparse
-
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--quick", action="store_true")
-    p.add_argument("--timeout", type=float, default=240.0)
-    a = p.parse_args(argv)
-    run(quick=a.quick, timeout=a.timeout)
-    return 0
+    return section_main(run, __doc__.splitlines()[0], argv)
 
 
 if __name__ == "__main__":

@@ -17,6 +17,7 @@ import subprocess
 import sys
 import time
 from dataclasses import dataclass
+from typing import Callable
 
 BATCHES = (1, 16, 64, 256, 1024)
 QUICK_BATCHES = (1, 64, 256)
@@ -128,30 +129,38 @@ def measure_native(overrides: dict, batch: int, nsteps: int, threads: int = 2) -
     return {"single": single, "rollout": multi}
 
 
-def _mjx_subprocess(overrides: dict, batch: int, nsteps: int, timeout: float) -> MjxResult:
-    """Run measure_mjx in a fresh interpreter with 2 host devices, under `timeout` seconds."""
+def run_measurement(code: str, arg: dict, timeout: float) -> tuple[dict | None, str]:
+    """Run `code` (after `import json, sys` and the host-device setup; it reads its argument as
+    `json.loads(sys.argv[1])` and prints `RESULT <json>`) in a fresh interpreter on all host
+    devices, under `timeout` seconds: (the result, "") or (None, what went wrong)."""
     env = dict(os.environ)
     env.setdefault("EXOJAX_HOST_DEVICES", str(os.cpu_count() or 1))
+    code = "import json, sys\nfrom exojax.devices import configure_host_devices\nconfigure_host_devices()\n" + code
+    try:
+        out = subprocess.run([sys.executable, "-c", code, json.dumps(arg)], capture_output=True, text=True,
+                             timeout=timeout, env=env)
+    except subprocess.TimeoutExpired:
+        return None, f"timed out after {timeout:.0f} s"
+    for line in out.stdout.splitlines():
+        if line.startswith("RESULT "):
+            return json.loads(line[7:]), ""
+    tail = (out.stderr or out.stdout).strip().splitlines()[-1:] or ["no output"]
+    return None, tail[0][:120]
+
+
+def _mjx_subprocess(overrides: dict, batch: int, nsteps: int, timeout: float) -> MjxResult:
+    """Run measure_mjx in a fresh interpreter with 2 host devices, under `timeout` seconds."""
     code = (
-        "import json, sys, dataclasses\n"
-        "from exojax.devices import configure_host_devices\n"
-        "configure_host_devices()\n"
+        "import dataclasses\n"
         "from exojax.bench.physics import measure_mjx\n"
         "a = json.loads(sys.argv[1])\n"
         "r = measure_mjx(a['overrides'], a['batch'], a['nsteps'])\n"
         "print('RESULT', json.dumps(dataclasses.asdict(r)))\n"
     )
-    arg = json.dumps({"overrides": overrides, "batch": batch, "nsteps": nsteps})
-    try:
-        out = subprocess.run([sys.executable, "-c", code, arg], capture_output=True, text=True,
-                             timeout=timeout, env=env)
-    except subprocess.TimeoutExpired:
-        return MjxResult(batch, 0, float("nan"), float("nan"), False, f"timed out after {timeout:.0f} s")
-    for line in out.stdout.splitlines():
-        if line.startswith("RESULT "):
-            return MjxResult(**json.loads(line[7:]))
-    tail = (out.stderr or out.stdout).strip().splitlines()[-1:] or ["no output"]
-    return MjxResult(batch, 0, float("nan"), float("nan"), False, tail[0][:120])
+    result, error = run_measurement(code, {"overrides": overrides, "batch": batch, "nsteps": nsteps}, timeout)
+    if result is None:
+        return MjxResult(batch, 0, float("nan"), float("nan"), False, error)
+    return MjxResult(**result)
 
 
 def _fmt(x: float) -> str:
@@ -209,16 +218,21 @@ def run(quick: bool = False, timeout: float = 240.0, log=print) -> str:
     return "\n".join(lines)
 
 
-def main(argv: list[str] | None = None) -> int:
-    """`python -m exojax.bench.physics [--quick]`."""
+def section_main(run_section: Callable[..., str], description: str, argv: list[str] | None) -> int:
+    """Command line of one benchmark section module: `--quick`, `--timeout S` (seconds per MJX measurement)."""
     import argparse
 
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(description=description)
     p.add_argument("--quick", action="store_true")
     p.add_argument("--timeout", type=float, default=240.0, help="seconds per MJX measurement")
     a = p.parse_args(argv)
-    run(quick=a.quick, timeout=a.timeout)
+    run_section(quick=a.quick, timeout=a.timeout)
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """`python -m exojax.bench.physics [--quick]`."""
+    return section_main(run, __doc__.splitlines()[0], argv)
 
 
 if __name__ == "__main__":

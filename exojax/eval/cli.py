@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import Any
 
 from exojax.config import ConfigError
 
@@ -76,16 +77,7 @@ def run(args: argparse.Namespace) -> int:
                                engine=args.engine, patterns=args.patterns, seed=args.seed,
                                repetitions=args.repetitions, timing=args.timing, force=args.force, out=args.out)
     else:
-        if args.out is None:
-            raise ConfigError("without a run folder, give --out DIR (and optionally --config FILE)")
-        controller = args.controller or "pd"
-        if controller == "policy":
-            raise ConfigError("--controller policy needs a run folder DIR (its policy/)")
-        from exojax.experiment import ExperimentConfig, load_experiment
-
-        cfg = load_experiment(args.config, args.overrides) if args.config is not None else ExperimentConfig()
-        if args.config is None and args.overrides:
-            raise ConfigError("--set needs --config")
+        controller, cfg = _baseline_config(args)
         out = args.out / output_name(controller, args.engine, args.patterns)
         summary = evaluate(cfg.env, out, stages=stages, controller=controller, engine=args.engine,
                            patterns=args.patterns, seed=cfg.eval.seed if args.seed is None else args.seed,
@@ -96,6 +88,20 @@ def run(args: argparse.Namespace) -> int:
                            header={"config": str(args.config) if args.config else "defaults"})
     print(format_summary(summary))
     return 0
+
+
+def _baseline_config(args: argparse.Namespace) -> tuple[str, Any]:
+    """(controller, ExperimentConfig) of an evaluation without a run folder: a baseline on --config or the defaults."""
+    if args.out is None:
+        raise ConfigError("without a run folder, give --out DIR (and optionally --config FILE)")
+    controller = args.controller or "pd"
+    if controller == "policy":
+        raise ConfigError("--controller policy needs a run folder DIR (its policy/)")
+    from exojax.experiment import ExperimentConfig, load_experiment
+
+    if args.config is None and args.overrides:
+        raise ConfigError("--set needs --config")
+    return controller, load_experiment(args.config, args.overrides) if args.config is not None else ExperimentConfig()
 
 
 def _run_robust(args: argparse.Namespace) -> int:
@@ -112,16 +118,7 @@ def _run_robust(args: argparse.Namespace) -> int:
                                              seed=args.seed, repetitions=args.repetitions, force=args.force,
                                              out=args.out)
     else:
-        if args.out is None:
-            raise ConfigError("without a run folder, give --out DIR (and optionally --config FILE)")
-        controller = args.controller or "pd"
-        if controller == "policy":
-            raise ConfigError("--controller policy needs a run folder DIR (its policy/)")
-        from exojax.experiment import ExperimentConfig, load_experiment
-
-        if args.config is None and args.overrides:
-            raise ConfigError("--set needs --config")
-        cfg = load_experiment(args.config, args.overrides) if args.config is not None else ExperimentConfig()
+        controller, cfg = _baseline_config(args)
         summary = robust.evaluate_robust(
             cfg.env, args.out / output_name(controller, args.engine), controller=controller, engine=args.engine,
             seed=cfg.eval.seed if args.seed is None else args.seed,

@@ -29,6 +29,11 @@ def _obs_index(env: NativeExoGaitEnv, feature: str) -> np.ndarray:
     return np.asarray(feature_indices(env.observation_layout, env.config.actuated_sides, feature))
 
 
+def zero(env: NativeExoGaitEnv) -> NativeController:
+    """No exo command (the user alone, or the impedance driver alone on its desired trajectory)."""
+    return lambda obs, _env: np.zeros(env.action_size)
+
+
 def pd(env: NativeExoGaitEnv, kp=C.PD_KP, kd=C.PD_KD) -> NativeController:
     """numpy twin of `controllers.pd`."""
     i_err, i_vel = _obs_index(env, "error"), _obs_index(env, "velocity")
@@ -88,15 +93,12 @@ def make(name: str, env: NativeExoGaitEnv, *, policy_dir: str | Path | None = No
         if name != "pd" or env.config.driver.feedback != "pd":
             raise ConfigError(f"controller {name!r}: the native twin runs the impedance driver's PD law only "
                               "(computed torque and the oracle at physics rate are MJX-only; use --engine mjx)")
-        return lambda obs, _env: np.zeros(env.action_size)
+        return zero(env)
     if name == "oracle":
         raise ConfigError("controller 'oracle' runs on the impedance drive only")
-    if name == "zero":
-        return lambda obs, _env: np.zeros(env.action_size)
-    if name == "pd":
-        return pd(env)
-    if name == "computed-torque":
-        return computed_torque(env)
+    baselines = {"zero": zero, "pd": pd, "computed-torque": computed_torque}
+    if name in baselines:
+        return baselines[name](env)
     if name == "policy":
         if policy_dir is None:
             raise ConfigError("controller 'policy' needs a policy folder (DIR/policy)")

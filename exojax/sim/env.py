@@ -25,6 +25,8 @@ while reward and metrics are the true state's.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -39,7 +41,7 @@ from exojax.sim import driver
 from exojax.sim import randomize as R
 from exojax.sim.env_config import EnvConfig
 from exojax.sim.model import ExoModel, build_model, foot_vertical_force
-from exojax.sim.observation import JOINTS, observation_layout
+from exojax.sim.observation import JOINTS, ObservedEnv, finish_observation, observation_layout
 from exojax.sim.reward import RewardWeights, tracking_reward
 
 CT_PROBE_NM = 10.0  # torque probe of the physics-rate computed torque, N m per tracked dof
@@ -72,7 +74,20 @@ class EpisodeSpec:
     rand: R.Randomization | None = None
 
 
-class ExoGaitEnv(Env):
+class _Plant(NamedTuple):
+    """What one control step runs on: the episode's model and user, the pulse, the (delayed) action."""
+
+    model: mjx.Model
+    kp: jax.Array
+    kd: jax.Array
+    limit: jax.Array
+    pert_torque: jax.Array
+    pert_left: jax.Array
+    action: jax.Array
+    action_line: jax.Array | None  # the delay line's new contents (randomisation only)
+
+
+class ExoGaitEnv(ObservedEnv, Env):
     """Exoskeleton gait tracking: a post-stroke user, an H2-like exo, one gait cycle per episode."""
 
     def __init__(
@@ -85,6 +100,27 @@ class ExoGaitEnv(Env):
     ):
         self.config = config
         self.model = model if model is not None else build_model(config.model)
+        self._load_patterns(desired, baseline)
+        self._build_physics()
+        self._index_joints()
+        self._check_limits()
+        self._weights = RewardWeights(
+            w_tracking=config.w_tracking,
+            w_band=config.w_band,
+            joint_weights=tuple(config.joint_weights) * len(self._sides),
+            band=float(np.deg2rad(config.band_deg)),
+        )
+        self._layout = observation_layout(config)
+        self._randomized = config.randomize.enabled
+        if self._randomized:
+            self._setup_randomization()
+        self._setup_drive()
+        self._setup_contacts()
+
+    # ----------------------------------------------------------------- construction
+    def _load_patterns(self, desired: gait.PatternSet | None, baseline: gait.PatternSet | None) -> None:
+        """The desired and baseline sets and their spline tables; extras appended for training."""
+        config = self.config
         self.n_extra_desired = 0  # extras are the last n patterns of desired_set (training only)
         if desired is None:  # the training distribution: desired_set, plus extras if configured
             desired = gait.load_set(config.desired_set)
@@ -103,15 +139,18 @@ class ExoGaitEnv(Env):
             raise ConfigError(f"empty pattern set: desired {config.desired_set!r} or baseline {config.baseline_set!r}")
         self.desired = gait.GaitTable.from_set(self.desired_set)
         self.baseline = gait.GaitTable.from_set(self.baseline_set)
-        m = self.model
+
+    def _build_physics(self) -> None:
+        """The stepped MjModel / mjx.Model, the time steps and the episode lengths."""
+        config, m = self.config, self.model
         self._exo_act = jnp.asarray(np.concatenate([m.exo_actuator[s] for s in config.actuated_sides]))
         # The MjModel this env steps (the implicit impedance driver adds its damping to the exo motors).
         self.mj_model = driver.driven_model(m.mj_model, np.asarray(self._exo_act), config)
         self.mjx_model = mjx.put_model(self.mj_model)
         self._data0 = mjx.make_data(self.mj_model)
-        self.control_dt = float(self.model.cfg.control_dt)
-        self.physics_dt = float(self.model.cfg.physics_dt)
-        self.n_substeps = int(self.model.n_substeps)
+        self.control_dt = float(m.cfg.control_dt)
+        self.physics_dt = float(m.cfg.physics_dt)
+        self.n_substeps = int(m.n_substeps)
         self._user_every = config.user_substeps
         # Control steps per episode, per desired pattern.
         self.episode_lengths = np.rint(np.asarray(self.desired_set.stride_time_s) / self.control_dt).astype(np.int32)
@@ -119,7 +158,9 @@ class ExoGaitEnv(Env):
             raise ConfigError(f"stride times {self.desired_set.stride_time_s} are too short for control_dt "
                               f"{self.control_dt}")
 
-        m = self.model
+    def _index_joints(self) -> None:
+        """qpos / qvel / actuator indices of the affected and the other leg."""
+        config, m = self.config, self.model
         aff, oth = config.affected_side, config.other_side
         self._sides = config.actuated_sides
         self._q_aff = jnp.asarray(m.qpos_joint[aff])
@@ -128,6 +169,12 @@ class ExoGaitEnv(Env):
         self._v_oth = jnp.asarray(m.qvel_joint[oth])
         self._user_aff = jnp.asarray(m.user_actuator[aff])
         self._user_oth = jnp.asarray(m.user_actuator[oth])
+        self._v_tracked = jnp.asarray(np.concatenate([m.qvel_joint[s] for s in self._sides]))
+        self._foot_aff = 0 if aff == "r" else 1
+
+    def _check_limits(self) -> None:
+        """Refuse torque limits the model's actuators would clip silently."""
+        config = self.config
         # joint torque = gear x actuator force; ctrlrange caps the force at model limit / gear
         self._exo_gear = float(config.model.exo_gear)
         if config.torque_limit > config.model.exo_torque_limit:
@@ -140,28 +187,29 @@ class ExoGaitEnv(Env):
                 f"user.torque_limit_range = {config.user.torque_limit_range}: the upper end exceeds the model's "
                 f"user actuator limit model.user_torque_limit = {config.model.user_torque_limit} N m "
                 f"(raise that too, or the user's torque is clipped silently)")
-        self._weights = RewardWeights(
-            w_tracking=config.w_tracking,
-            w_band=config.w_band,
-            joint_weights=tuple(config.joint_weights) * len(self._sides),
-            band=float(np.deg2rad(config.band_deg)),
-        )
-        self._layout = observation_layout(config)
-        self._randomized = config.randomize.enabled
-        if self._randomized:
-            self._rand_sizes = R.sizes(self.mj_model, config)
-            self._rand_index = R.field_index(self.model, config)
-            self._noise_mq, self._noise_mv = (jnp.asarray(x) for x in R.noise_matrices(self._layout, config))
-            self._obs_line = config.delay_steps("obs_latency_range")[1] + 1  # newest + the oldest that can be read
-            self._act_line = max(config.delay_steps("control_delay_range")[1], 1)
+
+    def _setup_randomization(self) -> None:
+        """Sizes and indices of the randomised fields, sensor-noise maps, delay-line lengths."""
+        config = self.config
+        self._rand_sizes = R.sizes(self.mj_model, config)
+        self._rand_index = R.field_index(self.model, config)
+        self._noise_mq, self._noise_mv = (jnp.asarray(x) for x in R.noise_matrices(self._layout, config))
+        self._obs_line = config.delay_steps("obs_latency_range")[1] + 1  # newest + the oldest that can be read
+        self._act_line = max(config.delay_steps("control_delay_range")[1], 1)
+
+    def _setup_drive(self) -> None:
+        """Gains of the impedance driver's PD and of its computed-torque law, per tracked joint."""
+        config = self.config
         kp, kd = driver.joint_gains(config)
         self._drv_kp, self._drv_kd = jnp.asarray(kp, jnp.float32), jnp.asarray(kd, jnp.float32)
         wn = np.tile(config.driver.ct_wn, len(self._sides))
         self._ct_kp = jnp.asarray(wn**2, jnp.float32)
         self._ct_kd = jnp.asarray(2.0 * np.tile(config.driver.ct_zeta, len(self._sides)) * wn, jnp.float32)
-        self._v_tracked = jnp.asarray(np.concatenate([m.qvel_joint[s] for s in self._sides]))
-        self._foot_aff = 0 if aff == "r" else 1
-        self._harness = config.model.pelvis == "harness"
+
+    def _setup_contacts(self) -> None:
+        """The harness's vertical pelvis dof and the foot spheres that stand the model on the floor at reset."""
+        m = self.model
+        self._harness = self.config.model.pelvis == "harness"
         if self._harness:
             self._pelvis_z = int(m.pelvis_qpos[1])
             geoms = np.concatenate([m.foot_geoms["r"], m.foot_geoms["l"]])
@@ -169,16 +217,6 @@ class ExoGaitEnv(Env):
             self._foot_radius = jnp.asarray(m.mj_model.geom_size[geoms, 0])
 
     # ----------------------------------------------------------------- interface
-    @property
-    def observation_size(self) -> int:
-        """Length of the flat observation vector (see `observation_layout`)."""
-        return len(self._layout)
-
-    @property
-    def action_size(self) -> int:
-        """Per actuated joint (3 or 6): an exo torque, or the driver's offset and / or torque, in [-1, 1]."""
-        return 3 * len(self._sides) * self.config.actions_per_joint
-
     @property
     def backend(self) -> str:
         """Physics backend name (brax interface)."""
@@ -188,11 +226,6 @@ class ExoGaitEnv(Env):
     def dt(self) -> float:
         """Control period in seconds."""
         return self.control_dt
-
-    @property
-    def observation_layout(self) -> list[dict[str, str]]:
-        """Name and unit of every observation element, for the export manifest."""
-        return list(self._layout)
 
     def max_episode_length(self) -> int:
         """The longest episode (control steps) over the desired set."""
@@ -300,67 +333,17 @@ class ExoGaitEnv(Env):
     def step(self, state: State, action: jax.Array) -> State:
         """One control step of `n_substeps` physics steps: the exo torque held (torque drive) or the
         driver's law evaluated at every physics step (impedance drive); the user's PD inside."""
-        c = self.config
         info = state.info
         spec: EpisodeSpec = info["spec"]
         d0 = state.pipeline_state
         k = info["step"]
         phase_now = k * self.control_dt / info["stride_time"]
         # The user's targets for this control step (their intent, read at the current phase).
-        tgt_b, tgt_h, vtgt_b, vtgt_h = self._user_targets(spec, phase_now)
+        targets = self._user_targets(spec, phase_now)
         rng, k_pert = jax.random.split(info["rng"])
-        rand = spec.rand
-        kp_u, kd_u, lim_u = spec.kp, spec.kd, spec.user_torque_limit
-        if rand is None:
-            mjm = self.mjx_model
-            pert_torque, pert_left = self._perturbation(k_pert, info["perturb_torque"], info["perturb_left"])
-        else:  # this episode's plant, user and delays
-            mjm = R.apply_mjx(self.mjx_model, rand, self._rand_index)
-            kp_u, kd_u = kp_u * rand.user_gain_scale, kd_u * rand.user_gain_scale
-            lim_u = lim_u * rand.user_torque_scale
-            pert_torque, pert_left = self._perturbation(k_pert, info["perturb_torque"], info["perturb_left"],
-                                                        rand.perturbation_torque)
-            line = info["action_line"]  # the commands of the last steps, newest first
-            action_line = R.push(line, action, jnp)
-            action = jnp.where(rand.action_delay > 0, line[jnp.maximum(rand.action_delay - 1, 0)], action)
-
-        if c.drive == "torque":  # the action is the exo torque, held for the control step
-            exo = jnp.clip(action, -1.0, 1.0) * (c.torque_limit / self._exo_gear)  # actuator ctrl
-            if rand is not None:
-                exo = exo * rand.torque_scale
-            ctrl0 = d0.ctrl.at[self._exo_act].set(exo)
-        else:  # the action moves the physics-rate driver's setpoint / adds its feedforward
-            ctrl0 = d0.ctrl
-            cmd = driver.split_action(action, c, jnp)
-        first = k * self.n_substeps  # physics steps before this control step
-        stride = info["stride_time"]
-
-        def user_torque(d):
-            q_a, v_a = d.qpos[self._q_aff], d.qvel[self._v_aff]
-            q_o, v_o = d.qpos[self._q_oth], d.qvel[self._v_oth]
-            lim = lim_u
-            u_a = jnp.clip(kp_u * (tgt_b - q_a) + kd_u * (vtgt_b - v_a), -lim, lim)
-            u_a = u_a + pert_torque + self._spasticity(v_a, None if rand is None else rand.spasticity_gain)
-            u_o = jnp.clip(kp_u * (tgt_h - q_o) + kd_u * (vtgt_h - v_o), -lim, lim)
-            return u_a, u_o
-
-        def substep(i, carry):
-            d, u_a, u_o = carry
-            if self._user_every == 1:
-                u_a, u_o = user_torque(d)
-            else:  # the user's torque is recomputed every update_dt and held in between
-                new_a, new_o = user_torque(d)
-                fresh = i % self._user_every == 0
-                u_a, u_o = jnp.where(fresh, new_a, u_a), jnp.where(fresh, new_o, u_o)
-            ctrl = ctrl0.at[self._user_aff].set(u_a).at[self._user_oth].set(u_o)
-            if c.drive == "impedance":
-                phase_i = (first + i + 1) * self.physics_dt / stride  # the end of this physics step
-                exo_i = self._driver_ctrl(d, ctrl, spec, phase_i, cmd)
-                ctrl = ctrl.at[self._exo_act].set(exo_i if rand is None else exo_i * rand.torque_scale)
-            return mjx.step(mjm, d.replace(ctrl=ctrl)), u_a, u_o
-
-        zeros3 = jnp.zeros((3,))
-        d, _, _ = jax.lax.fori_loop(0, self.n_substeps, substep, (d0, zeros3, zeros3))
+        plant = self._episode_plant(spec, info, k_pert, action)
+        ctrl0, cmd = self._exo_command(d0, plant.action, spec.rand)
+        d = self._simulate(plant, d0, ctrl0, cmd, spec, k, info["stride_time"], targets)
 
         finite = jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel))
         k1 = k + 1
@@ -368,56 +351,123 @@ class ExoGaitEnv(Env):
         v_tracked_before = self._tracked(d0.qvel, velocity=True)
         qacc = (self._tracked(d.qvel, velocity=True) - v_tracked_before) / self.control_dt
         new_info = dict(info, rng=rng, step=k1, qacc=jnp.where(finite, qacc, 0.0),
-                        perturb_torque=pert_torque, perturb_left=pert_left)
+                        perturb_torque=plant.pert_torque, perturb_left=plant.pert_left)
         # After a blow-up, keep the last good physics state so nothing downstream sees NaN.
         d = jax.tree_util.tree_map(lambda new, old: jnp.where(finite, new, old), d, d0)
 
-        q = self._tracked(d.qpos, velocity=False)
-        goal, _ = self._tracked_goal(spec, phase)
-        pmin, pmax = self._tracked_extremes(spec)
-        reward, parts = tracking_reward(q, goal, pmin, pmax, self._weights)
-        remaining = (info["episode_length"] - k).astype(reward.dtype)
-        fail_reward = -c.w_tracking * c.failure_error_rad * sum(self._weights.joint_weights) * remaining
-        reward = jnp.where(finite, reward, fail_reward)
-        parts = {n: jnp.where(finite, v, 0.0) for n, v in parts.items()}
-
+        q, goal, reward, parts = self._reward(d, spec, phase, finite, info["episode_length"] - k)
         truncation = (finite & (k1 >= info["episode_length"])).astype(reward.dtype)
         done = jnp.where(finite, truncation, jnp.ones_like(truncation))
         new_info["truncation"] = truncation
         obs = self._observe(d, spec, new_info, phase)
-        if rand is not None:  # what the controller sees: noisy, from obs_delay steps ago
+        if spec.rand is not None:  # what the controller sees: noisy, from obs_delay steps ago
+            rand = spec.rand
             fresh = R.noisy(obs, R.sensor_noise(k_pert), rand, self._noise_mq, self._noise_mv)
             new_info["obs_line"] = R.push(info["obs_line"], fresh, jnp)
-            new_info["action_line"] = action_line
+            new_info["action_line"] = plant.action_line
             obs = new_info["obs_line"][rand.obs_delay]
+        metrics = self._step_metrics(d, q, goal, parts, finite, reward.dtype)
+        return state.replace(pipeline_state=d, obs=obs, reward=reward, done=done, metrics=metrics, info=new_info)
 
+    # ----------------------------------------------------------------- step pieces
+    def _episode_plant(self, spec: EpisodeSpec, info: dict, k_pert: jax.Array, action: jax.Array) -> _Plant:
+        """This episode's model, user and pulses; under randomisation its delayed action too."""
+        rand = spec.rand
+        kp_u, kd_u, lim_u = spec.kp, spec.kd, spec.user_torque_limit
+        if rand is None:
+            pert_torque, pert_left = self._perturbation(k_pert, info["perturb_torque"], info["perturb_left"])
+            return _Plant(self.mjx_model, kp_u, kd_u, lim_u, pert_torque, pert_left, action, None)
+        mjm = R.apply_mjx(self.mjx_model, rand, self._rand_index)
+        kp_u, kd_u = kp_u * rand.user_gain_scale, kd_u * rand.user_gain_scale
+        lim_u = lim_u * rand.user_torque_scale
+        pert_torque, pert_left = self._perturbation(k_pert, info["perturb_torque"], info["perturb_left"],
+                                                    rand.perturbation_torque)
+        line = info["action_line"]  # the commands of the last steps, newest first
+        action_line = R.push(line, action, jnp)
+        action = jnp.where(rand.action_delay > 0, line[jnp.maximum(rand.action_delay - 1, 0)], action)
+        return _Plant(mjm, kp_u, kd_u, lim_u, pert_torque, pert_left, action, action_line)
+
+    def _exo_command(self, d0: mjx.Data, action: jax.Array, rand: R.Randomization | None):
+        """(ctrl before the substeps, driver command): the held exo torque, or the driver's offset / feedforward."""
+        c = self.config
+        if c.drive == "torque":  # the action is the exo torque, held for the control step
+            exo = jnp.clip(action, -1.0, 1.0) * (c.torque_limit / self._exo_gear)  # actuator ctrl
+            if rand is not None:
+                exo = exo * rand.torque_scale
+            return d0.ctrl.at[self._exo_act].set(exo), None
+        return d0.ctrl, driver.split_action(action, c, jnp)
+
+    def _user_torque(self, d: mjx.Data, plant: _Plant, targets: tuple, rand: R.Randomization | None):
+        """The user's torque on the affected and the other leg: PD toward their targets, plus pulse and spasticity."""
+        tgt_b, tgt_h, vtgt_b, vtgt_h = targets
+        q_a, v_a = d.qpos[self._q_aff], d.qvel[self._v_aff]
+        q_o, v_o = d.qpos[self._q_oth], d.qvel[self._v_oth]
+        kp_u, kd_u, lim = plant.kp, plant.kd, plant.limit
+        u_a = jnp.clip(kp_u * (tgt_b - q_a) + kd_u * (vtgt_b - v_a), -lim, lim)
+        u_a = u_a + plant.pert_torque + self._spasticity(v_a, None if rand is None else rand.spasticity_gain)
+        u_o = jnp.clip(kp_u * (tgt_h - q_o) + kd_u * (vtgt_h - v_o), -lim, lim)
+        return u_a, u_o
+
+    def _simulate(self, plant: _Plant, d0: mjx.Data, ctrl0: jax.Array, cmd, spec: EpisodeSpec, k: jax.Array,
+                  stride: jax.Array, targets: tuple) -> mjx.Data:
+        """The control step's physics steps, the user's torque (and the impedance driver's) inside."""
+        c, rand = self.config, spec.rand
+        first = k * self.n_substeps  # physics steps before this control step
+
+        def substep(i, carry):
+            d, u_a, u_o = carry
+            if self._user_every == 1:
+                u_a, u_o = self._user_torque(d, plant, targets, rand)
+            else:  # the user's torque is recomputed every update_dt and held in between
+                new_a, new_o = self._user_torque(d, plant, targets, rand)
+                fresh = i % self._user_every == 0
+                u_a, u_o = jnp.where(fresh, new_a, u_a), jnp.where(fresh, new_o, u_o)
+            ctrl = ctrl0.at[self._user_aff].set(u_a).at[self._user_oth].set(u_o)
+            if c.drive == "impedance":
+                phase_i = (first + i + 1) * self.physics_dt / stride  # the end of this physics step
+                exo_i = self._driver_ctrl(d, ctrl, spec, phase_i, cmd)
+                ctrl = ctrl.at[self._exo_act].set(exo_i if rand is None else exo_i * rand.torque_scale)
+            return mjx.step(plant.model, d.replace(ctrl=ctrl)), u_a, u_o
+
+        zeros3 = jnp.zeros((3,))
+        d, _, _ = jax.lax.fori_loop(0, self.n_substeps, substep, (d0, zeros3, zeros3))
+        return d
+
+    def _reward(self, d: mjx.Data, spec: EpisodeSpec, phase: jax.Array, finite: jax.Array, remaining: jax.Array):
+        """(tracked angles, goals, reward, reward parts); a blow-up costs the failure error for the remaining steps."""
+        c = self.config
+        q = self._tracked(d.qpos, velocity=False)
+        goal, _ = self._tracked_goal(spec, phase)
+        pmin, pmax = self._tracked_extremes(spec)
+        reward, parts = tracking_reward(q, goal, pmin, pmax, self._weights)
+        remaining = remaining.astype(reward.dtype)
+        fail_reward = -c.w_tracking * c.failure_error_rad * sum(self._weights.joint_weights) * remaining
+        reward = jnp.where(finite, reward, fail_reward)
+        parts = {n: jnp.where(finite, v, 0.0) for n, v in parts.items()}
+        return q, goal, reward, parts
+
+    def _step_metrics(self, d: mjx.Data, q: jax.Array, goal: jax.Array, parts: dict, finite: jax.Array,
+                      dtype) -> dict[str, jax.Array]:
+        """Per-step metrics: tracking error (deg), exo and user torques, reward parts, contact, failure."""
+        c = self.config
         err_deg = jnp.rad2deg(jnp.abs(goal - q))
         exo_applied = d.actuator_force[self._exo_act] * self._exo_gear
         user_applied = d.actuator_force[self._user_aff]
         grf = foot_vertical_force(self.model, d)[self._foot_aff]
-        metrics = {f"abs_err_{n}_deg": err_deg[i] for i, n in enumerate(self._tracked_names)}
-        metrics.update({f"exo_torque_{n}": exo_applied[i] for i, n in enumerate(self._tracked_names)})
+        metrics = {f"abs_err_{n}_deg": err_deg[i] for i, n in enumerate(self.tracked_names)}
+        metrics.update({f"exo_torque_{n}": exo_applied[i] for i, n in enumerate(self.tracked_names)})
         metrics.update({f"user_torque_{j}": user_applied[i] for i, j in enumerate(JOINTS)})
         metrics.update(parts)
         metrics["grf_z"] = grf
-        metrics["foot_contact"] = (grf > c.contact_threshold).astype(reward.dtype)
-        metrics["failure"] = 1.0 - finite.astype(reward.dtype)
-        metrics = {n: jnp.where(finite, v, 0.0) if n != "failure" else v for n, v in metrics.items()}
-        return state.replace(pipeline_state=d, obs=obs, reward=reward, done=done, metrics=metrics, info=new_info)
+        metrics["foot_contact"] = (grf > c.contact_threshold).astype(dtype)
+        metrics["failure"] = 1.0 - finite.astype(dtype)
+        return {n: jnp.where(finite, v, 0.0) if n != "failure" else v for n, v in metrics.items()}
 
     # ----------------------------------------------------------------- pieces
-    @property
-    def _tracked_names(self) -> list[str]:
-        """hip, knee, ankle of the affected leg; `<joint>_other` for the healthy leg in `both`."""
-        names = list(JOINTS)
-        if len(self._sides) == 2:
-            names += [f"{j}_other" for j in JOINTS]
-        return names
-
     def _zero_metrics(self) -> dict[str, jax.Array]:
         z = jnp.zeros(())
-        names = [f"abs_err_{n}_deg" for n in self._tracked_names]
-        names += [f"exo_torque_{n}" for n in self._tracked_names]
+        names = [f"abs_err_{n}_deg" for n in self.tracked_names]
+        names += [f"exo_torque_{n}" for n in self.tracked_names]
         names += [f"user_torque_{j}" for j in JOINTS]
         names += ["reward_tracking", "reward_band", "grf_z", "foot_contact", "failure"]
         return {n: z for n in names}
@@ -517,12 +567,8 @@ class ExoGaitEnv(Env):
         for ahead in c.obs.preview_steps:
             p = phase + ahead * self.control_dt / info["stride_time"]
             parts.append(self._tracked_goal(spec, p)[0])
-        if c.obs.other_leg and len(self._sides) == 1:
-            parts.append(jnp.stack([d.qpos[self._q_oth], d.qvel[self._v_oth]], axis=-1).reshape(-1))
-        if c.obs.foot_force:
-            parts.append(foot_vertical_force(self.model, d) / self.model.body_weight)
-        obs = jnp.concatenate(parts)
-        return jnp.where(jnp.isfinite(obs), obs, 0.0)
+        return finish_observation(parts, c, d.qpos[self._q_oth], d.qvel[self._v_oth],
+                                  lambda: foot_vertical_force(self.model, d) / self.model.body_weight, jnp)
 
     def _driver_ctrl(self, d: mjx.Data, ctrl: jax.Array, spec: EpisodeSpec, phase: jax.Array, cmd) -> jax.Array:
         """Exo actuator ctrl of the physics-rate driver at `phase` (the end of this physics step)."""

@@ -259,6 +259,30 @@ def build_spec(cfg: ModelConfig = ModelConfig()) -> mujoco.MjSpec:
         raise ConfigError(f"tier = {cfg.tier!r}: only 'sagittal' exists")
     spec = mujoco.MjSpec()
     spec.modelname = f"exojax_{cfg.tier}_{cfg.pelvis}"
+    _set_options(spec, cfg)
+    _add_scene(spec.worldbody, cfg)
+    pelvis, pelvis_mass = _add_pelvis(spec.worldbody, cfg)
+    masses = {"pelvis": pelvis_mass}
+    for side in SIDES:
+        masses.update(_add_leg(pelvis, cfg, side))
+    # Body-weight support: gravcomp on the pelvis lifts support_fraction * total weight.
+    total = sum(masses.values())
+    if cfg.pelvis == "harness":
+        pelvis.gravcomp = cfg.support_fraction * total / pelvis_mass
+    for side in SIDES:
+        for joint in JOINTS:
+            _add_motor(spec, f"exo_{joint}_{side}", f"{joint}_{side}", cfg.exo_torque_limit / cfg.exo_gear,
+                       gear=cfg.exo_gear)
+    for side in SIDES:
+        for j, joint in enumerate(JOINTS):
+            _add_motor(spec, f"user_{joint}_{side}", f"{joint}_{side}", cfg.user_torque_limit[j])
+    if cfg.muscles:
+        _add_muscles(spec)
+    return spec
+
+
+def _set_options(spec: mujoco.MjSpec, cfg: ModelConfig) -> None:
+    """Compiler settings (radians, explicit inertias) and the physics options of `cfg`."""
     spec.compiler.degree = False
     spec.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE
     spec.compiler.autolimits = True
@@ -275,7 +299,9 @@ def build_spec(cfg: ModelConfig = ModelConfig()) -> mujoco.MjSpec:
     opt.cone = {"pyramidal": mujoco.mjtCone.mjCONE_PYRAMIDAL, "elliptic": mujoco.mjtCone.mjCONE_ELLIPTIC}[cfg.cone]
     opt.gravity = [0.0, 0.0, -GRAVITY]
 
-    world = spec.worldbody
+
+def _add_scene(world: Any, cfg: ModelConfig) -> None:
+    """Light, floor plane (in contact only with `cfg.contacts`) and the side camera."""
     world.add_light(name="sun", pos=[0, -2, 3], dir=[0, 0.5, -1], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
     world.add_geom(
         name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05], rgba=[0.8, 0.8, 0.8, 1],
@@ -283,6 +309,9 @@ def build_spec(cfg: ModelConfig = ModelConfig()) -> mujoco.MjSpec:
     )
     world.add_camera(name="side", pos=[0.3, -3.2, 0.9], xyaxes=[1, 0, 0, 0, 0, 1])
 
+
+def _add_pelvis(world: Any, cfg: ModelConfig) -> tuple[Any, float]:
+    """The pelvis + torso body (with the harness's planar joints) and its mass."""
     height = STANDING_HEIGHT + (cfg.fixed_clearance if cfg.pelvis == "fixed" else 0.0)
     pelvis = world.add_body(name="pelvis", pos=[0.0, 0.0, height])
     pelvis_mass = _set_inertial(pelvis, human_parts("pelvis") + exo_parts("pelvis", cfg))
@@ -296,82 +325,72 @@ def build_spec(cfg: ModelConfig = ModelConfig()) -> mujoco.MjSpec:
     _visual(pelvis, "torso_geom", (-0.11, 0, 0.1), (-0.13, 0, 0.55), 0.11, (0.85, 0.7, 0.6, 1))
     _visual(pelvis, "head_geom", (-0.12, 0, 0.72), (-0.12, 0, 0.74), 0.1, (0.85, 0.7, 0.6, 1))
     _visual(pelvis, "exo_waist_geom", (-0.18, -0.12, 0.0), (-0.18, 0.12, 0.0), 0.06, (0.2, 0.3, 0.6, 1))
+    return pelvis, pelvis_mass
 
-    masses = {"pelvis": pelvis_mass}
+
+def _add_leg(pelvis: Any, cfg: ModelConfig, side: str) -> dict[str, float]:
+    """Thigh, shank and foot of one leg (human + exo masses), its hinges and heel / toe spheres; body -> kg."""
+    s = 1.0 if side == "r" else -1.0
+    hip = (HIP_IN_PELVIS[0], -HIP_IN_PELVIS[1] * s, HIP_IN_PELVIS[2])
+    masses = {}
+    thigh = pelvis.add_body(name=f"thigh_{side}", pos=list(hip))
+    masses[f"thigh_{side}"] = _set_inertial(thigh, human_parts("thigh", side) + exo_parts("thigh", cfg, side))
+    shank = thigh.add_body(name=f"shank_{side}", pos=[0, 0, -FEMUR_LENGTH])
+    masses[f"shank_{side}"] = _set_inertial(shank, human_parts("shank", side) + exo_parts("shank", cfg, side))
+    foot = shank.add_body(name=f"foot_{side}", pos=[0, 0, -TIBIA_LENGTH])
+    masses[f"foot_{side}"] = _set_inertial(foot, human_parts("foot", side) + exo_parts("foot", cfg, side))
+
+    for j, (joint, body) in enumerate(zip(JOINTS, (thigh, shank, foot))):
+        body.add_joint(
+            name=f"{joint}_{side}", type=mujoco.mjtJoint.mjJNT_HINGE, axis=list(AXES[joint]),
+            range=_range_rad(cfg, joint), limited=mujoco.mjtLimited.mjLIMITED_TRUE,
+            armature=cfg.exo_armature[j], damping=cfg.exo_damping[j],
+            frictionloss=cfg.exo_frictionloss[j],
+            solref_limit=list(cfg.limit_solref), solimp_limit=[*cfg.limit_solimp, 0.5, 2.0],
+        )
+    skin = (0.85, 0.7, 0.6, 1) if side == "r" else (0.75, 0.6, 0.5, 1)
+    exo = (0.2, 0.3, 0.6, 1)
+    _visual(thigh, f"thigh_{side}_geom", (0, 0, 0), (0, 0, -FEMUR_LENGTH), 0.06, skin)
+    _visual(thigh, f"exo_thigh_{side}_geom", (0, -0.09 * s, -0.05), (0, -0.09 * s, -0.35), 0.015, exo)
+    _visual(shank, f"shank_{side}_geom", (0, 0, 0), (0, 0, -TIBIA_LENGTH), 0.045, skin)
+    _visual(shank, f"exo_shank_{side}_geom", (0, -0.09 * s, -0.05), (0, -0.09 * s, -0.38), 0.015, exo)
+    _visual(foot, f"foot_{side}_geom", HEEL_POS, TOE_POS, 0.03, skin)
+    for name, pos in (("heel", HEEL_POS), ("toe", TOE_POS)):
+        foot.add_geom(
+            name=f"{name}_{side}", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[CONTACT_RADIUS, 0, 0],
+            pos=list(pos), contype=1 if cfg.contacts else 0, conaffinity=0, condim=3,
+            friction=[cfg.friction, 0.005, 0.0001], solref=list(cfg.contact_solref),
+            solimp=[*cfg.contact_solimp, 0.5, 2.0], rgba=[0.1, 0.1, 0.1, 1], group=2, mass=0,
+        )
+    return masses
+
+
+def _add_motor(spec: mujoco.MjSpec, name: str, joint: str, limit: float, gear: float | None = None) -> None:
+    """A torque motor on `joint` whose control and force are both capped at +-`limit` (actuator units)."""
+    a = spec.add_actuator(name=name, target=joint, trntype=mujoco.mjtTrn.mjTRN_JOINT)
+    a.set_to_motor()
+    if gear is not None:
+        a.gear = [gear, 0, 0, 0, 0, 0]
+    a.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+    a.ctrlrange = [-limit, limit]
+    a.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+    a.forcerange = [-limit, limit]
+
+
+def _add_muscles(spec: mujoco.MjSpec) -> None:
+    """The 18 passive Hill-type muscles (9 per leg), each on its own joint-wrapping tendon."""
+    fpmax, lmax = musc.passive_params()
     for side in SIDES:
-        s = 1.0 if side == "r" else -1.0
-        hip = (HIP_IN_PELVIS[0], -HIP_IN_PELVIS[1] * s, HIP_IN_PELVIS[2])
-        thigh = pelvis.add_body(name=f"thigh_{side}", pos=list(hip))
-        masses[f"thigh_{side}"] = _set_inertial(thigh, human_parts("thigh", side) + exo_parts("thigh", cfg, side))
-        shank = thigh.add_body(name=f"shank_{side}", pos=[0, 0, -FEMUR_LENGTH])
-        masses[f"shank_{side}"] = _set_inertial(shank, human_parts("shank", side) + exo_parts("shank", cfg, side))
-        foot = shank.add_body(name=f"foot_{side}", pos=[0, 0, -TIBIA_LENGTH])
-        masses[f"foot_{side}"] = _set_inertial(foot, human_parts("foot", side) + exo_parts("foot", cfg, side))
-
-        for j, (joint, body) in enumerate(zip(JOINTS, (thigh, shank, foot))):
-            body.add_joint(
-                name=f"{joint}_{side}", type=mujoco.mjtJoint.mjJNT_HINGE, axis=list(AXES[joint]),
-                range=_range_rad(cfg, joint), limited=mujoco.mjtLimited.mjLIMITED_TRUE,
-                armature=cfg.exo_armature[j], damping=cfg.exo_damping[j],
-                frictionloss=cfg.exo_frictionloss[j],
-                solref_limit=list(cfg.limit_solref), solimp_limit=[*cfg.limit_solimp, 0.5, 2.0],
-            )
-        skin = (0.85, 0.7, 0.6, 1) if side == "r" else (0.75, 0.6, 0.5, 1)
-        exo = (0.2, 0.3, 0.6, 1)
-        _visual(thigh, f"thigh_{side}_geom", (0, 0, 0), (0, 0, -FEMUR_LENGTH), 0.06, skin)
-        _visual(thigh, f"exo_thigh_{side}_geom", (0, -0.09 * s, -0.05), (0, -0.09 * s, -0.35), 0.015, exo)
-        _visual(shank, f"shank_{side}_geom", (0, 0, 0), (0, 0, -TIBIA_LENGTH), 0.045, skin)
-        _visual(shank, f"exo_shank_{side}_geom", (0, -0.09 * s, -0.05), (0, -0.09 * s, -0.38), 0.015, exo)
-        _visual(foot, f"foot_{side}_geom", HEEL_POS, TOE_POS, 0.03, skin)
-        for name, pos in (("heel", HEEL_POS), ("toe", TOE_POS)):
-            foot.add_geom(
-                name=f"{name}_{side}", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[CONTACT_RADIUS, 0, 0],
-                pos=list(pos), contype=1 if cfg.contacts else 0, conaffinity=0, condim=3,
-                friction=[cfg.friction, 0.005, 0.0001], solref=list(cfg.contact_solref),
-                solimp=[*cfg.contact_solimp, 0.5, 2.0], rgba=[0.1, 0.1, 0.1, 1], group=2, mass=0,
-            )
-
-    # Body-weight support: gravcomp on the pelvis lifts support_fraction * total weight.
-    total = sum(masses.values())
-    if cfg.pelvis == "harness":
-        pelvis.gravcomp = cfg.support_fraction * total / pelvis_mass
-
-    gear = cfg.exo_gear
-    for side in SIDES:
-        for joint in JOINTS:
-            lim = cfg.exo_torque_limit / gear
-            a = spec.add_actuator(name=f"exo_{joint}_{side}", target=f"{joint}_{side}",
-                                  trntype=mujoco.mjtTrn.mjTRN_JOINT)
-            a.set_to_motor()
-            a.gear = [gear, 0, 0, 0, 0, 0]
-            a.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
-            a.ctrlrange = [-lim, lim]
-            a.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
-            a.forcerange = [-lim, lim]
-    for side in SIDES:
-        for j, joint in enumerate(JOINTS):
-            lim = cfg.user_torque_limit[j]
-            a = spec.add_actuator(name=f"user_{joint}_{side}", target=f"{joint}_{side}",
-                                  trntype=mujoco.mjtTrn.mjTRN_JOINT)
-            a.set_to_motor()
-            a.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
-            a.ctrlrange = [-lim, lim]
-            a.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
-            a.forcerange = [-lim, lim]
-    if cfg.muscles:
-        fpmax, lmax = musc.passive_params()
-        for side in SIDES:
-            for m in musc.MUSCLES:
-                tendon = spec.add_tendon(name=f"mt_{m.name}_{side}")
-                for joint, coef in zip(JOINTS, m.arm):
-                    if coef != 0.0:
-                        tendon.wrap_joint(f"{joint}_{side}", coef)
-                a = spec.add_actuator(name=f"{m.name}_{side}", target=tendon.name,
-                                      trntype=mujoco.mjtTrn.mjTRN_TENDON)
-                a.set_to_muscle(timeconst=[0.01, 0.04], tausmooth=0.0, range=list(musc.OPERATING_RANGE),
-                                force=m.f0, lmax=lmax, vmax=10.0, fpmax=fpmax)
-                a.lengthrange = list(musc.length_range(m))
-    return spec
+        for m in musc.MUSCLES:
+            tendon = spec.add_tendon(name=f"mt_{m.name}_{side}")
+            for joint, coef in zip(JOINTS, m.arm):
+                if coef != 0.0:
+                    tendon.wrap_joint(f"{joint}_{side}", coef)
+            a = spec.add_actuator(name=f"{m.name}_{side}", target=tendon.name,
+                                  trntype=mujoco.mjtTrn.mjTRN_TENDON)
+            a.set_to_muscle(timeconst=[0.01, 0.04], tausmooth=0.0, range=list(musc.OPERATING_RANGE),
+                            force=m.f0, lmax=lmax, vmax=10.0, fpmax=fpmax)
+            a.lengthrange = list(musc.length_range(m))
 
 
 def build_model(cfg: ModelConfig = ModelConfig()) -> ExoModel:

@@ -39,7 +39,7 @@ from exojax.sim import driver
 from exojax.sim import randomize as R
 from exojax.sim.env_config import EnvConfig
 from exojax.sim.model import ExoModel, build_model, foot_vertical_force_native
-from exojax.sim.observation import JOINTS, observation_layout
+from exojax.sim.observation import JOINTS, ObservedEnv, finish_observation, observation_layout
 
 SPEC_FIELDS = ("desired_index", "desired_scale", "baseline_index", "baseline_scale", "kp", "kd", "user_torque_limit")
 
@@ -93,7 +93,7 @@ def _spec_value(spec: Any, name: str) -> float:
     return float(np.asarray(v))
 
 
-class NativeExoGaitEnv:
+class NativeExoGaitEnv(ObservedEnv):
     """One env in native MuJoCo. `reset_to` -> obs; `step(action)` -> (obs, reward, done, metrics)."""
 
     def __init__(self, config: EnvConfig = EnvConfig(), *, model: ExoModel | None = None,
@@ -148,26 +148,6 @@ class NativeExoGaitEnv:
         self.step_count = 0
 
     # ------------------------------------------------------------------ interface
-    @property
-    def observation_size(self) -> int:
-        """Length of the observation vector (the MJX env's layout)."""
-        return len(self._layout)
-
-    @property
-    def action_size(self) -> int:
-        """Per actuated joint: an exo torque, or the driver's offset and / or torque, in [-1, 1]."""
-        return 3 * len(self._sides) * self.config.actions_per_joint
-
-    @property
-    def observation_layout(self) -> list[dict[str, str]]:
-        """Name and unit of every observation element."""
-        return list(self._layout)
-
-    @property
-    def tracked_names(self) -> list[str]:
-        """hip, knee, ankle (+ `<joint>_other` when both legs are actuated)."""
-        return list(JOINTS) + ([f"{j}_other" for j in JOINTS] if len(self._sides) == 2 else [])
-
     def episode_length(self) -> int:
         """Control steps of the current episode."""
         return int(self.episode_lengths[int(self.spec["desired_index"])])
@@ -385,12 +365,8 @@ class NativeExoGaitEnv:
         stride = self.desired.stride_time[self.spec["desired_index"]]
         for ahead in c.obs.preview_steps:
             parts.append(self._tracked_goal(phase + ahead * self.control_dt / stride)[0])
-        if c.obs.other_leg and len(self._sides) == 1:
-            parts.append(np.stack([d.qpos[self._q_oth], d.qvel[self._v_oth]], axis=-1).reshape(-1))
-        if c.obs.foot_force:
-            parts.append(foot_vertical_force_native(self.model, d) / self.model.body_weight)
-        obs = np.concatenate(parts)
-        return np.where(np.isfinite(obs), obs, 0.0)
+        return finish_observation(parts, c, d.qpos[self._q_oth], d.qvel[self._v_oth],
+                                  lambda: foot_vertical_force_native(self.model, d) / self.model.body_weight, np)
 
     def _perturbation(self) -> None:
         u = self.config.user

@@ -21,6 +21,8 @@ and the left foot (body weights).
 
 from __future__ import annotations
 
+from typing import Any, Callable
+
 from exojax.gait import JOINTS
 from exojax.sim.env_config import EnvConfig
 
@@ -58,3 +60,46 @@ def observation_layout(cfg: EnvConfig) -> list[dict[str, str]]:
     if cfg.obs.foot_force:
         out += [{"name": f"foot_{s}.vertical_grf", "unit": "body weight"} for s in ("r", "l")]
     return out
+
+
+def finish_observation(parts: list[Any], cfg: EnvConfig, other_q: Any, other_v: Any, foot_force: Callable[[], Any],
+                       xp: Any) -> Any:
+    """`parts` + the other leg's angles / velocities and the feet's GRF where configured, concatenated,
+    non-finite entries set to 0 (`xp`: numpy or jax.numpy; `foot_force()` is called only when observed)."""
+    if cfg.obs.other_leg and cfg.actuated == "affected":
+        parts.append(xp.stack([other_q, other_v], axis=-1).reshape(-1))
+    if cfg.obs.foot_force:
+        parts.append(foot_force())
+    obs = xp.concatenate(parts)
+    return xp.where(xp.isfinite(obs), obs, 0.0)
+
+
+class ObservedEnv:
+    """Sizes, layout and tracked-joint names shared by the MJX env and its native-MuJoCo twin.
+
+    Needs `config` (EnvConfig), `_sides` (`config.actuated_sides`) and `_layout` (`observation_layout(config)`).
+    """
+
+    config: EnvConfig
+    _sides: tuple[str, ...]
+    _layout: list[dict[str, str]]
+
+    @property
+    def observation_size(self) -> int:
+        """Length of the flat observation vector (see `observation_layout`)."""
+        return len(self._layout)
+
+    @property
+    def action_size(self) -> int:
+        """Per actuated joint (3 or 6): an exo torque, or the driver's offset and / or torque, in [-1, 1]."""
+        return 3 * len(self._sides) * self.config.actions_per_joint
+
+    @property
+    def observation_layout(self) -> list[dict[str, str]]:
+        """Name and unit of every observation element, for the export manifest."""
+        return list(self._layout)
+
+    @property
+    def tracked_names(self) -> list[str]:
+        """hip, knee, ankle of the affected leg; `<joint>_other` for the healthy leg when both legs are actuated."""
+        return list(JOINTS) + ([f"{j}_other" for j in JOINTS] if len(self._sides) == 2 else [])
