@@ -19,6 +19,7 @@ from pathlib import Path
 import jax
 import numpy as np
 import pytest
+import tensorboardX  # noqa: F401  (a dev dependency: the TensorBoard checks run everywhere)
 
 from exojax import __version__, cli
 from exojax import policy as np_policy
@@ -48,23 +49,11 @@ def full_run(root: Path) -> Path:
     return out
 
 
-def _has_tensorboardx() -> bool:
-    try:
-        import tensorboardX  # noqa: F401
-    except ImportError:
-        return False
-    return True
-
-
-TENSORBOARD = _has_tensorboardx()
-
-
 @pytest.fixture(scope="module")
 def resumed_run(root: Path, full_run: Path) -> dict:
     out = root / "interrupted"
     # With TensorBoard on (it changes nothing in the training: the resume test below still holds bitwise).
-    tb = ["--set", "train.tensorboard=true"] if TENSORBOARD else []
-    assert _train("--config", str(TINY), "--out", str(out), "--stop-after", "2", *tb) == 0
+    assert _train("--config", str(TINY), "--out", str(out), "--stop-after", "2", "--set", "train.tensorboard=true") == 0
     ck = out / runs.CHECKPOINTS
     steps_before = sorted(int(p.name) for p in ck.iterdir() if p.name.isdigit())
     rows_before = runs.read_csv(out / runs.METRICS)
@@ -131,7 +120,6 @@ def test_resume_equals_uninterrupted_bitwise(full_run: Path, resumed_run: dict):
     assert "resumed from checkpoint" in (out / runs.LOG).read_text()
 
 
-@pytest.mark.skipif(not TENSORBOARD, reason="tensorboardX is not installed (pip install 'exojax[tensorboard]')")
 def test_tensorboard_events_equal_metrics_after_a_crash_and_resume(resumed_run: dict):
     from exojax.pipeline import tensorboard as tb
 
@@ -268,9 +256,8 @@ def test_sweep_rejects_structural_grid_keys(capsys):
 @pytest.mark.slow
 def test_sweep_members_and_summary(root: Path):
     out = root / "sweep"
-    tb = ["--set", "train.tensorboard=true"] if TENSORBOARD else []
     assert cli.main(["sweep", "--config", str(TINY), "--seeds", "0-1", "--grid", "agent.actor_lr=1e-3,3e-4",
-                     "--out", str(out), "--progress", "lines", "--ensemble", *tb]) == 0
+                     "--out", str(out), "--progress", "lines", "--ensemble", "--set", "train.tensorboard=true"]) == 0
     meta = runs.read_run_json(out)
     assert meta["status"] == "complete" and len(meta["members"]) == 4
     for k, m in enumerate(meta["members"]):
@@ -280,12 +267,11 @@ def test_sweep_members_and_summary(root: Path):
         rows = runs.read_csv(d / runs.METRICS)
         assert [int(r["env_steps"]) for r in rows] == [200, 400, 600, 800]
         assert np_policy.load(d / "policy").action_names == ["exo_hip_r", "exo_knee_r", "exo_ankle_r"]
-        if TENSORBOARD:  # each member's own event files, equal to its metrics.csv
-            from exojax.pipeline import tensorboard as tbm
+        from exojax.pipeline import tensorboard as tbm  # each member's own event files, equal to its metrics.csv
 
-            events = tbm.read_scalars(d / tbm.FOLDER)
-            assert events["critic_loss"] == [(int(r["env_steps"]), float(np.float32(float(r["critic_loss"]))))
-                                             for r in rows]
+        events = tbm.read_scalars(d / tbm.FOLDER)
+        assert events["critic_loss"] == [(int(r["env_steps"]), float(np.float32(float(r["critic_loss"]))))
+                                         for r in rows]
     summary = runs.read_csv(out / "summary.csv")
     train_rows = [r for r in summary if r["source"] == "train"]
     assert len(train_rows) == 2 * 3 and all(r["seeds"] in ("1", "2") for r in train_rows)

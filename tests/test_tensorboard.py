@@ -74,7 +74,6 @@ def _check_events_equal_rows(folder: Path, rows: list[dict]) -> None:
 
 
 def test_event_files_equal_the_metrics_rows_and_resume_writes_each_step_once(tmp_path: Path):
-    pytest.importorskip("tensorboardX")
     rows = runs.read_csv(RUN / runs.METRICS)
     assert len(rows) > 10 and "mae_knee_deg" in rows[0] and "critic_loss" in rows[0]
     board = tb.MetricsBoard(tmp_path)
