@@ -86,10 +86,31 @@ def test_native_rollout_is_deterministic(envs):
     assert np.array_equal(a.angle_deg, b.angle_deg, equal_nan=True)
 
 
+def _mjx_vertical_grf(mx, dx, foot_geoms: dict) -> np.ndarray:
+    """(r, l) vertical GRF (N) summed from MJX's own per-contact force decoding (mjx support.contact_force,
+    world frame), signed as the force on the foot; each contact row that has constraint rows counts."""
+    from mujoco.mjx._src.support import contact_force
+
+    contact = dx._impl.contact
+    out = np.zeros(2)
+    for i in range(contact.geom.shape[0]):
+        if int(contact.efc_address[i]) < 0:
+            continue
+        fz = float(contact_force(mx, dx, i, to_world_frame=True)[2])  # the force geom1 exerts on geom2
+        g1, g2 = (int(g) for g in contact.geom[i])
+        for k, side in enumerate(("r", "l")):
+            out[k] += fz * ((g2 in foot_geoms[side]) - (g1 in foot_geoms[side]))
+    return out
+
+
 def test_foot_force_observation_is_the_grf_in_body_weights():
-    """`obs.foot_force`: the last two entries are the feet's vertical GRF / body weight (r, l)."""
+    """`obs.foot_force`: the last two entries are the feet's vertical GRF / body weight (r, l): in MJX,
+    the sum of MJX's own contact forces on the foot spheres at states of a native rollout (their
+    instantaneous values differ between the engines' solvers under stiff contact: tests/test_model.py
+    compares MJX and native GRF as means)."""
+    from mujoco import mjx
+
     from exojax.sim.env_config import ObsConfig
-    from exojax.sim.model import foot_vertical_force_native
     from exojax.sim.observation import observation_layout
 
     cfg = EnvConfig(obs=ObsConfig(phase=True, preview_steps=(1,), foot_force=True))
@@ -100,18 +121,27 @@ def test_foot_force_observation_is_the_grf_in_body_weights():
     desired, baseline = gait.load_set("desired"), gait.load_set("baseline")
     pats = P.stage_patterns(1, desired)
     native = NativeExoGaitEnv(cfg, model=model, desired=pats, baseline=baseline)
+    env = ExoGaitEnv(cfg, model=model, desired=pats, baseline=baseline)
     u = cfg.user
     prot = P.build_protocol(1, pats, baseline, seed=3, kp_range=u.kp_range, kd_range=u.kd_range,
                             torque_limit_range=u.torque_limit_range, scales=(1.0,), repetitions=1)
     spec = jax.tree_util.tree_map(lambda x: x[0], specs_of(prot))
+    jspec = jax.tree_util.tree_map(jnp.asarray, spec)
     native.reset_to(spec)
-    loads = []
-    for _ in range(60):
+    forward = jax.jit(mjx.forward)
+    info = {"qacc": jnp.zeros(3), "stride_time": env.desired.stride_time[int(spec.desired_index)]}
+    loads, checked = [], 0
+    for k in range(60):
         obs, _, done, _ = native.step(np.zeros(3))
-        want = foot_vertical_force_native(model, native.data) / model.body_weight
-        np.testing.assert_allclose(obs[-2:], want, rtol=1e-9, atol=1e-12)
         loads.append(obs[-2:].sum())
+        if k % 6 == 5:  # the MJX observation of the same physics state
+            dx = forward(env.mjx_model, mjx.put_data(env.mj_model, native.data))
+            obs_mjx = np.asarray(env._observe(dx, jspec, info, jnp.float32(0.0)))
+            want = _mjx_vertical_grf(env.mjx_model, dx, model.foot_geoms) / model.body_weight
+            np.testing.assert_allclose(obs_mjx[-2:], want, rtol=1e-4, atol=1e-5)
+            checked += int(want.max() > 0.1)
         if done:
             break
+    assert checked >= 3  # the feet carried load at the compared states
     # The feet carry what the harness does not (40 % support), on average over the steps.
     assert 0.5 < np.mean(loads) < 0.75, np.mean(loads)
