@@ -108,12 +108,13 @@ def test_perturbation_pulses_have_the_configured_length_and_peak(light):
     for j in range(3):
         on = left[:, j] > 0
         assert np.array_equal(on, torque[:, j] != 0.0)
-        starts = np.flatnonzero(left[:, j] == n)
+        starts = [k for k in range(len(left)) if on[k] and (k == 0 or not on[k - 1])]
         for k in starts:
-            if k + n <= len(left):
+            assert left[k, j] == n
+            if k + n < len(left):
                 pulses += 1
                 np.testing.assert_array_equal(left[k:k + n, j], np.arange(n, 0, -1))
-                assert (torque[k:k + n, j] == torque[k, j]).all()
+                assert (torque[k:k + n, j] == torque[k, j]).all() and left[k + n, j] == 0
     assert pulses >= 3
 
 
