@@ -153,20 +153,21 @@ def build() -> str:
     return "\n".join(lines) + "\n"
 
 
-def main() -> None:
-    """Write (or with --check compare) docs/results/robust/comparison.md."""
+def main(argv: list[str] | None = None) -> int:
+    """Write (or with --check compare) docs/results/robust/comparison.md; the exit status."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--check", action="store_true", help="exit 1 when the committed file differs")
-    a = p.parse_args()
+    a = p.parse_args(argv)
     text = build()
     if a.check:
         if not OUT.is_file() or OUT.read_text() != text:
-            print(f"{OUT.relative_to(ROOT)} is stale: run python experiments/robust_table.py", file=sys.stderr)
-            sys.exit(1)
-        return
+            print(f"{OUT} is stale: run python experiments/robust_table.py", file=sys.stderr)
+            return 1
+        return 0
     OUT.write_text(text)
     print(f"wrote {OUT.relative_to(ROOT)}")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

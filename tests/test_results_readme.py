@@ -1,5 +1,6 @@
 """The README's results block and docs/results/summary.md are what experiments/make_results.py makes
-from the committed evaluation files (`--check`: exit 1 with a diff when either is stale)."""
+from the committed evaluation files (`--check`: exit 1 with a diff when either is stale), and
+docs/results/robust/comparison.md is what experiments/robust_table.py makes."""
 
 from __future__ import annotations
 
@@ -11,12 +12,16 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 
 
-@pytest.fixture()
-def make_results():
-    spec = importlib.util.spec_from_file_location("make_results", REPO / "experiments" / "make_results.py")
+def _script(name: str):
+    spec = importlib.util.spec_from_file_location(name, REPO / "experiments" / f"{name}.py")
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
+
+
+@pytest.fixture()
+def make_results():
+    return _script("make_results")
 
 
 def test_readme_and_summary_equal_make_results_output(make_results, capsys):
@@ -35,3 +40,13 @@ def test_check_reports_a_stale_readme_with_a_diff(make_results, tmp_path: Path, 
     out = capsys.readouterr().out
     assert "-| torque (old) |" in out and "README.md (committed)" in out and "stale" in out
     assert (tmp_path / "README.md").read_text().count("(old)") == 1  # --check writes nothing
+
+
+def test_robust_comparison_equals_robust_table_output(tmp_path: Path, monkeypatch):
+    robust_table = _script("robust_table")
+    assert robust_table.main(["--check"]) == 0
+    stale = tmp_path / "comparison.md"
+    stale.write_text(robust_table.OUT.read_text().replace("less", "more", 1))
+    monkeypatch.setattr(robust_table, "OUT", stale)
+    assert robust_table.main(["--check"]) == 1
+    assert "more" in stale.read_text()  # --check writes nothing
