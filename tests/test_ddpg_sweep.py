@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from exojax.agents import ddpg
-from exojax.agents.ddpg.train import TIMING_KEYS
+from exojax.agents.ddpg.loop import TIMING_KEYS
 from exojax.agents.probes import ProbeEnv
 
 CFG = ddpg.Config(actor_hidden=(32, 32, 32), critic_hidden=(32, 32, 32), num_envs=4, updates_per_iteration=2,

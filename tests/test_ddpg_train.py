@@ -9,7 +9,7 @@ import pytest
 
 from exojax.agents import ddpg
 from exojax.agents.ddpg import normalizer as norm_lib
-from exojax.agents.ddpg.train import TIMING_KEYS
+from exojax.agents.ddpg.loop import TIMING_KEYS
 from exojax.agents.probes import ProbeEnv
 
 # Every option on, so reproducibility / resume cover TD3, OU noise and normalisation too.

@@ -191,7 +191,7 @@ def test_cli(env, tmp_path, capsys):
 
 def test_sweep_ensemble_rows(env, tmp_path, capsys):
     """`exojax sweep --ensemble`: the members combined into DIR/ensemble, evaluated, summarised as one source."""
-    from exojax.pipeline import sweep
+    from exojax.pipeline import sweep_ensemble, sweep_summary
 
     dirs = [_write_run(tmp_path / "sweep" / "members" / str(i), env, CFG, i) for i in range(3)]
     seen = []
@@ -201,13 +201,13 @@ def test_sweep_ensemble_rows(env, tmp_path, capsys):
         return {"stages": {s: {"overall": [{"joint": j, "mae_deg_mean": 0.1 * s + k} for k, j in
                                            enumerate(("hip", "knee", "ankle"))]} for s in stages}}
 
-    rows = sweep._ensemble_rows(tmp_path / "sweep", dirs, (1, 2), fake_evaluate, ["actor_lr"], lambda msg: None)
+    rows = sweep_ensemble.ensemble_rows(tmp_path / "sweep", dirs, (1, 2), fake_evaluate, ["actor_lr"], lambda msg: None)
     assert seen == [(tmp_path / "sweep" / "ensemble", (1, 2), "policy", "mjx")]
     assert len(policy_lib.load(tmp_path / "sweep" / "ensemble" / "policy").members) == 3
     assert [(r["source"], r["joint"], r["seeds"], r["actor_lr"]) for r in rows[:3]] == [
         ("ensemble_stage1", j, 3, "all") for j in ("hip", "knee", "ankle")]
     assert rows[5]["mae_deg_mean"] == pytest.approx(2.2)
-    md = sweep.summary_markdown(rows, ["actor_lr"], "t")
+    md = sweep_summary.summary_markdown(rows, ["actor_lr"], "t")
     assert "| all | ensemble_stage2 | 3 | 0.20 | 1.20 | 2.20 |" in md  # one policy: no SD
     tiny = Path(__file__).resolve().parents[1] / "experiments" / "tiny.toml"
     assert cli.main(["sweep", "--config", str(tiny), "--seeds", "0", "--ensemble", "--out", str(tmp_path / "s1")]) == 2

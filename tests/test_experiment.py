@@ -14,7 +14,7 @@ from exojax.experiment import (CONFIG_VERSION, ExperimentConfig, action_names, e
                                save_resolved)
 from exojax.pipeline import metrics as mlib
 from exojax.pipeline import runs
-from exojax.pipeline import sweep as sweep_cli
+from exojax.pipeline import sweep_grid, sweep_summary
 
 REPO = Path(__file__).resolve().parents[1]
 EXPERIMENTS = sorted((REPO / "experiments").glob("*.toml"))
@@ -237,47 +237,47 @@ def test_csv_writer_round_trip(tmp_path: Path):
 
 # ----------------------------------------------------------------------------- sweep pieces
 def test_parse_seeds():
-    assert sweep_cli.parse_seeds("0-7") == list(range(8))
-    assert sweep_cli.parse_seeds("0,3,5") == [0, 3, 5]
-    assert sweep_cli.parse_seeds("4") == [4]
-    assert sweep_cli.parse_seeds("0-2,9") == [0, 1, 2, 9]
+    assert sweep_grid.parse_seeds("0-7") == list(range(8))
+    assert sweep_grid.parse_seeds("0,3,5") == [0, 3, 5]
+    assert sweep_grid.parse_seeds("4") == [4]
+    assert sweep_grid.parse_seeds("0-2,9") == [0, 1, 2, 9]
     for bad in ("", "a", "3-1", "-1", "1,1"):
         with pytest.raises(ValueError, match="--seeds"):
-            sweep_cli.parse_seeds(bad)
+            sweep_grid.parse_seeds(bad)
 
 
 def test_grid_sweepable_only():
     agent = ExperimentConfig().agent
-    assert sweep_cli.parse_grid(["agent.actor_lr=1e-3,3e-4", "tau=0.005"], agent) == [
+    assert sweep_grid.parse_grid(["agent.actor_lr=1e-3,3e-4", "tau=0.005"], agent) == [
         ("actor_lr", [1e-3, 3e-4]), ("tau", [0.005])]
     with pytest.raises(ValueError) as err:
-        sweep_cli.parse_grid(["agent.num_envs=8,16"], agent)
+        sweep_grid.parse_grid(["agent.num_envs=8,16"], agent)
     msg = str(err.value)
     assert "agent.num_envs is not sweepable" in msg and "agent.actor_lr" in msg and "agent.noise_sigma" in msg
     with pytest.raises(ValueError, match="env.torque_limit is not sweepable.*sweepable: agent.actor_lr"):
-        sweep_cli.parse_grid(["env.torque_limit=100,200"], agent)
+        sweep_grid.parse_grid(["env.torque_limit=100,200"], agent)
     with pytest.raises(ValueError, match=r"--grid agent.gamma=1.5: gamma must be in \[0, 1\]"):
-        sweep_cli.parse_grid(["agent.gamma=0.9,1.5"], agent)
+        sweep_grid.parse_grid(["agent.gamma=0.9,1.5"], agent)
     with pytest.raises(ValueError, match="numbers"):
-        sweep_cli.parse_grid(["agent.tau=fast"], agent)
+        sweep_grid.parse_grid(["agent.tau=fast"], agent)
     with pytest.raises(ValueError, match="twice"):
-        sweep_cli.parse_grid(["agent.tau=0.1", "tau=0.2"], agent)
+        sweep_grid.parse_grid(["agent.tau=0.1", "tau=0.2"], agent)
 
 
 def test_members_and_summary_statistics():
-    members = sweep_cli.members_of([0, 1, 2], [("actor_lr", [1e-3, 3e-4])])
+    members = sweep_grid.members_of([0, 1, 2], [("actor_lr", [1e-3, 3e-4])])
     assert [(m["point"], m["seed"], m["hparams"]["actor_lr"]) for m in members] == [
         (0, 0, 1e-3), (0, 1, 1e-3), (0, 2, 1e-3), (1, 0, 3e-4), (1, 1, 3e-4), (1, 2, 3e-4)]
     for m in members:
         base = 1.0 if m["point"] == 0 else 5.0
         m["mae"] = {"train": {"hip": base + m["seed"], "knee": 2 * base}, "stage1": {"hip": base}}
-    rows = sweep_cli.summarize(members, ["actor_lr"])
+    rows = sweep_summary.summarize(members, ["actor_lr"])
     by = {(r["actor_lr"], r["source"], r["joint"]): r for r in rows}
     assert by[(1e-3, "train", "hip")]["mae_deg_mean"] == pytest.approx(2.0)
     assert by[(1e-3, "train", "hip")]["mae_deg_sd"] == pytest.approx(1.0)  # SD of 1, 2, 3 (ddof 1)
     assert by[(3e-4, "train", "knee")]["mae_deg_mean"] == 10.0 and by[(3e-4, "train", "knee")]["mae_deg_sd"] == 0.0
     assert by[(3e-4, "stage1", "hip")]["seeds"] == 3
-    md = sweep_cli.summary_markdown(rows, ["actor_lr"], "t")
+    md = sweep_summary.summary_markdown(rows, ["actor_lr"], "t")
     assert "| 0.001 | train | 3 | 2.00 ± 1.00 | 2.00 ± 0.00 |" in md
 
 

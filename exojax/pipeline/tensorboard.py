@@ -5,7 +5,7 @@ numeric column (tag = the column name, so any column a row has, validation colum
 included, is written without a list kept here) at global step = the row's `env_steps`;
 empty and NaN cells (`compile_s` after a session's first row, the MAE of a chunk in which no
 episode finished) are left out. A resumed session first drops the rows after the restored
-checkpoint from metrics.csv (`trainer.run_session`), so the event files are rewritten from
+checkpoint from metrics.csv (`session.Session`), so the event files are rewritten from
 the rows kept and then appended to: every step appears once, and the first event of the new
 file purges the old steps in a TensorBoard that is already watching the folder.
 

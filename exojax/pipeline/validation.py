@@ -64,21 +64,24 @@ class TrainingValidation:
                 f"{row['val_wall_s']:.1f} s): MAE {'/'.join(self.joints)} {mae} deg, mean "
                 f"{row['val_mae_mean_deg']:.2f}{best}")
 
-    def checkpoint_args(self) -> dict[str, Any]:
-        """`ddpg.save` keyword arguments that keep the best params in the checkpoint."""
+    def checkpoint_args(self, name: str = "best") -> dict[str, Any]:
+        """`ddpg.save` keyword arguments that keep the best params in the checkpoint, as extra `name`
+        (a sweep's checkpoint holds one per member)."""
         if self.best is None:
-            return {}
+            return {"extras": {}, "extra_meta": {}}
         meta = {k: v for k, v in self.best.items() if k != "params"}
-        return {"extras": {"best": self.best["params"]}, "extra_meta": {"best": meta}}
+        return {"extras": {name: self.best["params"]}, "extra_meta": {name: meta}}
 
-    def restore(self, checkpoint_dir: Path, step: int, meta: dict[str, Any], template: Any) -> None:
-        """Take the best params saved with checkpoint `step` (template: one run's unreplicated params)."""
+    def restore(self, checkpoint_dir: Path, step: int, meta: dict[str, Any], template: Any,
+                name: str = "best") -> None:
+        """Take the best params saved as extra `name` with checkpoint `step` (template: one run's
+        unreplicated params)."""
         from exojax.agents.ddpg.checkpoint import load_extra
 
-        best = meta.get("extra", {}).get("best")
+        best = meta.get("extra", {}).get(name)
         if not self.keep_best or best is None:
             return
-        self.best = {**best, "params": load_extra(checkpoint_dir, step, "best", template)}
+        self.best = {**best, "params": load_extra(checkpoint_dir, step, name, template)}
 
     def export_choice(self, params: Any, iteration: int, env_steps: int
                       ) -> tuple[Any, int, int, dict[str, Any] | None]:

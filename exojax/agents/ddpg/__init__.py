@@ -12,6 +12,8 @@ Public API:
 - `export_policy(params, config, folder, *, manifest_extra=None, ...)` -> actor.npz + manifest.json
   (load with numpy only: `exojax.policy.load`).
 - `sweep(env, config, *, seeds, num_env_steps, hparams=None)`: many members as one vmapped program.
+- `run_chunks(chunk, state, *, total_iters, chunk_iters, ...)`: the host loop every training
+  path runs (iterate it: host metrics and a `Tick` after each compiled chunk; `.state` after it).
 
 Envs: a single (unbatched) brax Env; the trainer vmaps it and puts
 `exojax.agents.wrappers.AutoResetWrapper` on top if it is missing. Time-limit truncation
@@ -26,12 +28,14 @@ over the global device count; gradients are pmean-ed so params stay identical.
 from exojax.agents.ddpg.checkpoint import latest_step, restore, save
 from exojax.agents.ddpg.config import SWEEPABLE, Config
 from exojax.agents.ddpg.export import export_policy
+from exojax.agents.ddpg.loop import ChunkLoop, Tick, host_metrics, iteration_of, run_chunks
 from exojax.agents.ddpg.state import Params, TrainState, init, unreplicate
 from exojax.agents.ddpg.sweep import SweepResult, init_sweep, make_sweep_chunk, sweep
-from exojax.agents.ddpg.train import TrainChunk, TrainResult, host_metrics, make_policy, make_train_chunk, train
+from exojax.agents.ddpg.train import TrainChunk, TrainResult, make_policy, make_train_chunk, train
 
 __all__ = [
     "Config", "SWEEPABLE", "Params", "TrainState", "TrainChunk", "TrainResult", "SweepResult", "init",
     "make_train_chunk", "train", "make_policy", "host_metrics", "unreplicate", "save", "restore", "latest_step",
-    "export_policy", "sweep", "init_sweep", "make_sweep_chunk",
+    "export_policy", "sweep", "init_sweep", "make_sweep_chunk", "run_chunks", "ChunkLoop", "Tick",
+    "iteration_of",
 ]

@@ -20,7 +20,8 @@ import numpy as np
 
 from exojax.agents.ddpg.config import SWEEPABLE, Config
 from exojax.agents.ddpg.state import AXIS, Params, TrainState, init_device, make_layout, prepare_env, root_key
-from exojax.agents.ddpg.train import TIMING_KEYS, TrainChunk, chunk_body, default_chunk_iterations
+from exojax.agents.ddpg.loop import default_chunk_iterations, run_chunks, timing
+from exojax.agents.ddpg.train import TrainChunk, chunk_body
 
 
 def member_hparams(config: Config, n: int, hparams: dict[str, Sequence[float] | float] | None) -> dict[str, np.ndarray]:
@@ -97,31 +98,31 @@ def sweep(env: Any, config: Config, *, seeds: Sequence[int], num_env_steps: int,
           hparams: dict[str, Any] | None = None, iterations_per_chunk: int | None = None,
           devices: Sequence[Any] | None = None, progress_fn: Callable[[dict[str, Any]], None] | None = None
           ) -> SweepResult:
-    """Train every member (seed_i, hparams_i) for `num_env_steps` env steps each, in one program."""
-    import time
+    """Train every member (seed_i, hparams_i) for `num_env_steps` env steps each, in one program.
 
+    progress_fn(row) gets each chunk's row: (members,) arrays plus the timing fields, whose
+    rates are summed over the members.
+    """
     env = prepare_env(env)
     seeds = [int(s) for s in seeds]
     hp = member_hparams(config, len(seeds), hparams)
     state = init_sweep(env, config, seeds, hp, devices=devices)
     total = math.ceil(num_env_steps / config.num_envs)
-    per = iterations_per_chunk or default_chunk_iterations(total)
     chunks: dict[int, TrainChunk] = {}
-    history: list[dict[str, Any]] = []
-    done = 0
-    while done < total:
-        n = min(per, total - done)
-        if n not in chunks:
+
+    def chunk(n: int) -> TrainChunk:
+        if n not in chunks:  # a shorter last chunk is a second program
             chunks[n] = make_sweep_chunk(env, config, n, devices=devices)
-        t0 = time.perf_counter()
-        state, m = chunks[n](state)
-        row: dict[str, Any] = {k: np.asarray(v)[0] for k, v in jax.device_get(m).items()}
-        dt = time.perf_counter() - t0
-        done += n
-        row.update({TIMING_KEYS[0]: dt, "env_steps_per_s": n * config.num_envs * len(seeds) / dt,
-                    "updates_per_s": n * config.updates_per_iteration * len(seeds) / dt})
+        return chunks[n]
+
+    history: list[dict[str, Any]] = []
+    per = iterations_per_chunk or default_chunk_iterations(total)
+    loop = run_chunks(chunk, state, total_iters=total, chunk_iters=per)
+    for row, tick in loop:
+        row.update(timing(tick, config.num_envs * len(seeds), config.updates_per_iteration * len(seeds)))
         history.append(row)
         if progress_fn is not None:
             progress_fn(row)
+    state = loop.state
     params = jax.tree.map(lambda x: np.asarray(x[0]), jax.device_get(state.params))
     return SweepResult(config=config, seeds=seeds, hparams=hp, metrics=history, params=params, state=state)

@@ -6,7 +6,8 @@ normaliser, then runs `updates_per_iteration` gradient updates (a `lax.scan`, ea
 samples its own batch). A *chunk* is `iterations` iterations under `lax.scan`, compiled
 once as a `jax.pmap` over the devices: envs, buffer shards and per-device RNG (fold_in of
 the device index) are split; gradients are pmean-ed, so parameters stay identical. The host
-sees the train state again only between chunks (progress, logging, checkpoints).
+sees the train state again only between chunks (progress, logging, checkpoints), in the
+host loop of `exojax.agents.ddpg.loop.run_chunks`.
 """
 
 from __future__ import annotations
@@ -14,7 +15,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import sys
-import time
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
@@ -26,12 +26,9 @@ from exojax.agents.ddpg import buffer as buffer_lib
 from exojax.agents.ddpg import losses, networks, noise
 from exojax.agents.ddpg import normalizer as norm_lib
 from exojax.agents.ddpg.config import Config
+from exojax.agents.ddpg.loop import default_chunk_iterations, run_chunks, timing
 from exojax.agents.ddpg.state import (AXIS, Layout, Params, TrainState, env_sizes, init, make_layout, modules,
                                       prepare_env, strong, unreplicate)
-
-# Metrics that describe time, not learning: left out of reproducibility comparisons.
-TIMING_KEYS = ("wall_s", "env_steps_per_s", "updates_per_s", "eta_s")
-
 
 def make_iteration(env: Any, config: Config, lay: Layout, trace_counter: list[int] | None = None
                    ) -> Callable[[TrainState], tuple[TrainState, dict[str, jax.Array]]]:
@@ -222,15 +219,6 @@ def make_train_chunk(env: Any, config: Config, iterations: int, *, devices: Sequ
     return TrainChunk(fn, counter, iterations, lay)
 
 
-def host_metrics(metrics: dict[str, jax.Array]) -> dict[str, float | int]:
-    """Device-replicated metrics (leading device axis, maybe a member axis) -> device 0 on host."""
-    out = {}
-    for k, v in jax.device_get(metrics).items():
-        x = np.asarray(v)[0]
-        out[k] = x.item() if x.ndim == 0 else x
-    return out
-
-
 @dataclasses.dataclass
 class TrainResult:
     """What `train` returns: final params (host numpy), metrics rows, the final train state."""
@@ -240,11 +228,6 @@ class TrainResult:
     metrics: list[dict[str, Any]]
     state: TrainState  # device-resident (leading device axis); continue with make_train_chunk
     network: dict[str, Any]  # networks.network_spec, saved beside params
-
-
-def default_chunk_iterations(total_iterations: int) -> int:
-    """About 20 progress rows per run, at most 1000 iterations per chunk."""
-    return max(1, min(1000, math.ceil(total_iterations / 20)))
 
 
 def format_progress(row: dict[str, Any], total_env_steps: int) -> str:
@@ -284,31 +267,25 @@ def train(env: Any, config: Config, *, seed: int, num_env_steps: int,
         state, meta = ckpt.restore(checkpoint_dir, state)
         history = list(meta.get("metrics", []))
     chunks: dict[int, TrainChunk] = {}
-    done_iters = int(np.asarray(jax.device_get(state.iteration))[0])
-    n_chunk = 0
-    t_start = time.perf_counter()
-    while done_iters < total_iters:
-        n = min(chunk_iters, total_iters - done_iters)
-        if n not in chunks:
+
+    def chunk(n: int) -> TrainChunk:
+        if n not in chunks:  # a shorter last chunk is a second program
             chunks[n] = make_train_chunk(env, config, n, devices=devices)
-        t0 = time.perf_counter()
-        state, m = chunks[n](state)
-        row = host_metrics(m)  # blocks until the chunk is done
-        dt = time.perf_counter() - t0
-        done_iters += n
-        n_chunk += 1
-        elapsed = time.perf_counter() - t_start
-        row.update(wall_s=dt, env_steps_per_s=n * config.num_envs / dt,
-                   updates_per_s=n * config.updates_per_iteration / dt,
-                   eta_s=elapsed / n_chunk * math.ceil((total_iters - done_iters) / chunk_iters))
+        return chunks[n]
+
+    loop = run_chunks(chunk, state, total_iters=total_iters, chunk_iters=chunk_iters,
+                      checkpoint_every=checkpoint_every)
+    for row, tick in loop:
+        row.update(timing(tick, config.num_envs, config.updates_per_iteration))
         history.append(row)
         if progress_fn is not None:
             progress_fn(row)
         if verbose:
             print(format_progress(row, total_steps), file=sys.stderr, flush=True)
-        if checkpoint_dir is not None and (n_chunk % checkpoint_every == 0 or done_iters >= total_iters):
-            ckpt.save(checkpoint_dir, state, config=config, metrics=history, keep=keep_checkpoints,
+        if checkpoint_dir is not None and tick.checkpoint:
+            ckpt.save(checkpoint_dir, loop.state, config=config, metrics=history, keep=keep_checkpoints,
                       save_buffer=save_buffer)
+    state = loop.state
     obs_size, action_size = env_sizes(env)
     spec = networks.network_spec(obs_size, action_size, config.actor_hidden, config.critic_hidden,
                                  2 if config.twin_critics else 1)
