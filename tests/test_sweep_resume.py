@@ -140,3 +140,32 @@ def test_stopped_crashed_and_resumed_sweep_equals_the_uninterrupted_one_bitwise(
     assert runs.read_csv(full / "members.csv") == runs.read_csv(part / "members.csv")
     # the members differ: the comparison above is not between two copies of one seed
     assert not _same(checkpoint_arrays(full / "members" / "0"), checkpoint_arrays(full / "members" / "1"))
+
+
+def test_sigterm_during_training_records_an_interrupted_sweep(tmp_path: Path, monkeypatch, capsys):
+    """SIGTERM (a batch scheduler's stop) takes the Ctrl-C path: run.json "interrupted", how to resume, exit 130."""
+    import os
+    import signal
+    import time
+
+    from exojax.agents import ddpg
+    from exojax.pipeline import session
+
+    class Killed:  # the host loop, stopped by the scheduler before its first chunk ends
+        def __init__(self, chunk, state, **kw) -> None:
+            self.state, self.done_iters, self.chunks_run, self.train_s = state, 0, 0, 0.0
+
+        def __iter__(self):
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(5)  # the handler raises here, on the main thread
+            yield from ()
+
+    before = signal.getsignal(signal.SIGTERM)
+    monkeypatch.setattr(ddpg, "run_chunks", Killed)
+    monkeypatch.setattr(session, "compile_chunk", lambda chunk, state: (None, 0.0))  # nothing runs: no compile
+    out = tmp_path / "killed"
+    assert cli.main(["sweep", "--config", str(TINY), "--seeds", "0-1", "--no-eval", "--out", str(out)]) == 130
+    info = runs.read_run_json(out)
+    assert info["status"] == "interrupted" and info["sessions"][-1]["status"] == "interrupted"
+    assert f"continue with `exojax sweep --resume {out}`" in capsys.readouterr().err
+    assert not (out / runs.LOCK).exists() and signal.getsignal(signal.SIGTERM) is before
