@@ -52,7 +52,7 @@ def member_runs(sources: list[Path]) -> list[Path]:
     for src in sources:
         if not src.is_dir():
             raise FileNotFoundError(f"ensemble source {src} does not exist")
-        members = src / "members"
+        members = src / runs.MEMBERS
         if not (src / runs.CONFIG).is_file() and members.is_dir():
             found = sorted((p for p in members.iterdir() if p.is_dir() and p.name.isdigit()), key=lambda p: int(p.name))
             if not found:

@@ -31,6 +31,7 @@ from exojax.tabular import write_csv as write_csv
 CONFIG = "config.toml"
 SWEEP_CONFIG = "sweep.toml"  # a sweep folder's shared config (its members' config.toml add seed and values)
 SWEEP_LOG = "sweep.log"
+MEMBERS = "members"  # a sweep folder's members/<k>/ run folders
 RUN_JSON = "run.json"
 METRICS = "metrics.csv"
 LOG = "train.log"

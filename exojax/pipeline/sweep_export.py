@@ -35,7 +35,7 @@ def export_members(session: Session, state: Any) -> None:
         runs.write_run_json(m.dir, {"exojax_version": m.cfg.exojax_version, "jax_version": jax.__version__,
                                     "devices": session.info["devices"], "status": "complete",
                                     "sweep": str(session.root), "member": i, **extra})
-    session.log(f"exported {len(session.members)} policies to {session.root / 'members'}/<k>/policy")
+    session.log(f"exported {len(session.members)} policies to {session.root / runs.MEMBERS}/<k>/policy")
 
 
 def evaluate_members(session: Session, members: list[dict[str, Any]], stages: tuple[int | str, ...],

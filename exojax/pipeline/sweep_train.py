@@ -19,8 +19,6 @@ from exojax.pipeline.session import STDERR, Member, RunLog, Session
 from exojax.pipeline.sweep_folder import SweepSpec
 from exojax.pipeline.sweep_grid import members_of
 
-MEMBERS = "members"
-
 
 def member_folders(out: Path, spec: SweepSpec, members: list[dict[str, Any]], env: Any) -> list[Member]:
     """Each member's run folder (config.toml written once) and validation state; adds "dir" to `members`."""
@@ -33,7 +31,7 @@ def member_folders(out: Path, spec: SweepSpec, members: list[dict[str, Any]], en
     folders = []
     for m in members:
         mc = cfg.replace(name=f"{cfg.name}-m{m['member']}", seed=m["seed"], agent=cfg.agent.replace(**m["hparams"]))
-        d = out / MEMBERS / str(m["member"])
+        d = out / runs.MEMBERS / str(m["member"])
         d.mkdir(parents=True, exist_ok=True)
         if not (d / runs.CONFIG).is_file():
             save_resolved(mc, d / runs.CONFIG)
