@@ -20,6 +20,7 @@ def test_reference_without_rejax_names_the_python_and_script():
         agent.check_reference("/nonexistent/python")
 
 
+@pytest.mark.slow  # minutes of compile and rollouts; -m slow runs it
 def test_grid_rows_and_utd():
     parser = argparse.ArgumentParser()
     agent.add_arguments(parser)

@@ -47,6 +47,7 @@ def test_action_dependent_reward_finds_optimal_action():
     np.testing.assert_allclose(q(obs, acts), -np.square(0.5 - 0.5 * obs[:, 0]), atol=0.05)
 
 
+@pytest.mark.slow  # minutes of compile and rollouts; -m slow runs it
 def test_one_and_two_devices_agree_statistically():
     """Observation-dependent reward Q(s) = s, learned on 1 and on 2 devices: different RNG
     streams (so not bitwise), same learned answer (the documented statistical check)."""

@@ -203,6 +203,7 @@ def test_native_twin_runs_the_same_driver(protocol_setup):
     assert max(mjx_res.metrics[f"mae_{j}_deg"].mean() for j in ("hip", "knee", "ankle")) < 3.0
 
 
+@pytest.mark.slow  # minutes of compile and rollouts; -m slow runs it
 def test_physics_rate_computed_torque_tracks_without_contact():
     """Fixed pelvis (no floor): computed torque and the oracle track to a fraction of a degree;
     the oracle's torque differs from computed torque's by the user's torque it anticipates."""

@@ -36,17 +36,6 @@ def _train(*args: str) -> int:
     return cli.main(["train", *args, "--progress", "lines"])
 
 
-@pytest.fixture(scope="module", autouse=True)
-def no_cache_writes():
-    """Nothing of this module goes to the suite's persistent compile cache: jax 0.10 crashed
-    reading the validation rollout's program back from it in the resumed run (a new process
-    resuming such a run never uses the cache either: `trainer.enable_compile_cache`)."""
-    before = jax.config.jax_persistent_cache_min_compile_time_secs
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1e9)
-    yield
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", before)
-
-
 @pytest.fixture(scope="module")
 def root(tmp_path_factory) -> Path:
     return tmp_path_factory.mktemp("train_validation")

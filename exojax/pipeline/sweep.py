@@ -107,7 +107,7 @@ def run(args: argparse.Namespace) -> int:
         if resume:
             print(f"exojax sweep: {out} holds this same sweep, unfinished; continuing it", file=sys.stderr)
     out.mkdir(parents=True, exist_ok=True)
-    enable_compile_cache(validating=spec.cfg.train.eval_every > 0)
+    enable_compile_cache()
     with runs.RunLock(out), sigterm_as_interrupt():
         try:
             return run_sweep(out, spec, resume=resume, require_checkpoint=require, stop_after=args.stop_after,

@@ -95,7 +95,7 @@ def run(args: argparse.Namespace) -> int:
             runs.check_version(runs.read_config(run_dir), run_dir / runs.CONFIG, __version__)
             print(f"exojax train: {run_dir} holds this same run; continuing it", file=sys.stderr)
     run_dir.mkdir(parents=True, exist_ok=True)
-    enable_compile_cache(validating=cfg.train.eval_every > 0)
+    enable_compile_cache()
     argv = sys.argv[1:]
     with runs.RunLock(run_dir), sigterm_as_interrupt():
         try:

@@ -26,20 +26,18 @@ from exojax.pipeline import tensorboard as tb
 from exojax.pipeline.session import STDERR, Member, RunLog, Session, SessionResult
 
 
-def enable_compile_cache(validating: bool = False) -> None:
+def enable_compile_cache() -> None:
     """Keep compiled programs on disk (EXOJAX_COMPILE_CACHE, default ~/.cache/exojax/xla; "off" disables).
 
     A second run of the same experiment then loads its MJX programs in seconds instead of
-    compiling them again; a cache directory already configured (the test suite's) wins. Not for
-    runs that validate during training (`validating`): jax 0.10 crashed reading the validation
-    rollout's program back from the cache when such a run was resumed.
+    compiling them again; a cache directory already configured (the test suite's) wins.
     """
     import os
 
     import jax
 
     path = os.environ.get("EXOJAX_COMPILE_CACHE", str(Path.home() / ".cache" / "exojax" / "xla"))
-    if validating or path.lower() in ("", "0", "off", "none") or jax.config.jax_compilation_cache_dir:
+    if path.lower() in ("", "0", "off", "none") or jax.config.jax_compilation_cache_dir:
         return
     jax.config.update("jax_compilation_cache_dir", path)
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 2.0)
