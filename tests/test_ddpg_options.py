@@ -312,3 +312,4 @@ def test_all_options_reproducible_and_resume_through_train(tmp_path: Path):
     drop = ("wall_s", "env_steps_per_s", "updates_per_s", "eta_s")
     rows = lambda r: [{k: v for k, v in row.items() if k not in drop} for row in r.metrics]  # noqa: E731
     assert _leaves_equal(rows(full), rows(resumed))
+    assert full.network["actor"]["layer_norm"] and full.network["critic"]["layer_norm"]  # the result describes its nets

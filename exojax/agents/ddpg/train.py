@@ -310,7 +310,7 @@ def train(env: Any, config: Config, *, seed: int, num_env_steps: int,
     state = loop.state
     obs_size, action_size = env_sizes(env)
     spec = networks.network_spec(obs_size, action_size, config.actor_hidden, config.critic_hidden,
-                                 2 if config.twin_critics else 1)
+                                 2 if config.twin_critics else 1, layer_norm=config.layer_norm)
     return TrainResult(params=unreplicate(state.params), config=config, metrics=history, state=state, network=spec)
 
 
