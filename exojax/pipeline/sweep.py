@@ -54,7 +54,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="also combine all members into DIR/ensemble (mean action) and evaluate it")
     parser.add_argument("--progress", choices=["auto", "bar", "lines", "none"], default=None)
     parser.add_argument("--stop-after", type=int, default=None, metavar="CHUNKS",
-                        help="end this session after CHUNKS chunks (checkpointed; continue with --resume)")
+                        help="stop after CHUNKS chunks (checkpointed; continue with --resume)")
 
 
 def _spec(args: argparse.Namespace, version: str) -> SweepSpec:

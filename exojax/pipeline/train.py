@@ -33,7 +33,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="when training is complete, evaluate the policy on the config's eval.stages "
                              "(`exojax evaluate`), so one command trains, exports and evaluates")
     parser.add_argument("--stop-after", type=int, default=None, metavar="CHUNKS",
-                        help="end this session after CHUNKS chunks (checkpointed; continue with --resume), "
+                        help="stop after CHUNKS chunks (checkpointed; continue with --resume), "
                              "e.g. to fit a batch-queue time limit")
 
 

@@ -62,7 +62,7 @@ def run_session(run_dir: Path, cfg: ExperimentConfig, *, resume: bool, require_c
     """Train (or continue) the run in `run_dir` to `cfg.train.num_env_steps` (whole chunks).
 
     resume: continue from the newest checkpoint if there is one (require_checkpoint: refuse
-    when there is none). stop_after: end this session after that many chunks (checkpointed;
+    when there is none). stop_after: stop after that many chunks of this call (checkpointed;
     continue with resume). Writes config.toml, run.json, metrics.csv, train.log,
     checkpoints/ and, when training is complete, policy/ (and tensorboard/ with train.tensorboard;
     with train.eval_every also the val_* columns of metrics.csv and val_curve.png).
