@@ -7,7 +7,7 @@ chunk, env_steps, iteration, updates, episodes (finished in this chunk), episode
 episode_return (mean return of those episodes), episode_length, reward_mean (per env step),
 mae_<joint>_deg for each tracked joint, terminations (physics failures), critic_loss,
 actor_loss, q_mean, utd, env_steps_per_s, updates_per_s, wall_s (this chunk, compile
-excluded), elapsed_s (training wall time so far, this session and those before it),
+excluded), elapsed_s (training wall time so far, this process and those before it),
 compile_s (only in the first row of a session: compiling the chunk, kept out of wall_s).
 
 With train.eval_every > 0, after those: val_mae_<joint>_deg (validation protocol, mean over

@@ -354,7 +354,7 @@ class Session:
             board.close()
 
     def finish(self, status: str, chunks_run: int | None = None, train_s: float | None = None) -> SessionResult:
-        """Record `status` (running / stopped / interrupted / complete) and this process's training timings in run.json."""
+        """Record `status` (running / stopped / interrupted / complete) and this process's timings in run.json."""
         chunks_run = self.chunks_run if chunks_run is None else chunks_run
         train_s = self.train_s if train_s is None else train_s
         self.info["status"] = status
