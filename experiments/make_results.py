@@ -180,6 +180,8 @@ DRIVER_ACTION_ROWS = (
     ("impedance", "DDPG, offsets +-0.5 / 0.5 / 0.1 deg (hip / knee / ankle), linear",
      ("driver/ddpg_ankle01/members/*",)),
     ("impedance", "DDPG, offsets +-0.5 deg, expo 0.8", ("driver/ddpg_expo08/members/*",)),
+    ("impedance", "DDPG, offsets +-0.5 deg, expo 0.8, reward joint weights 1 / 1 / 2 (`env.joint_weights`)",
+     ("driver/ddpg_expo08_w112/members/*",)),
 )
 # The driver with its damping in the actuator (`env.driver.damping = "implicit"`): MJX keeps that
 # damping implicit even while the motor saturates, native MuJoCo does not (summary only).
