@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from exojax import __version__, cli
-from exojax.pipeline import train
+from exojax.pipeline import process_setup
 
 TINY = Path(__file__).resolve().parents[1] / "experiments" / "tiny.toml"
 
@@ -53,12 +53,12 @@ def test_only_input_errors_are_reported_without_a_traceback(tmp_path: Path, monk
             raise error
         return fake_session
 
-    from exojax.pipeline import trainer
+    from exojax.pipeline import run_folder_train
 
-    monkeypatch.setattr(trainer, "run_session", fail(ConfigError("bad input, named")))
+    monkeypatch.setattr(run_folder_train, "run_session", fail(ConfigError("bad input, named")))
     assert cli.main(["train", "--config", str(TINY), "--out", str(tmp_path / "a")]) == 2
     assert "exojax train: error: bad input, named" in capsys.readouterr().err
-    monkeypatch.setattr(trainer, "run_session", fail(ValueError("a bug")))
+    monkeypatch.setattr(run_folder_train, "run_session", fail(ValueError("a bug")))
     with pytest.raises(ValueError, match="a bug"):  # not an input error: the traceback stays
         cli.main(["train", "--config", str(TINY), "--out", str(tmp_path / "b")])
 
@@ -71,7 +71,7 @@ def test_a_bad_option_value_is_an_input_error(tmp_path: Path, capsys):
 
 def _sigterm_self() -> None:
     # Never send SIGTERM unhandled: that would end the test process itself.
-    assert signal.getsignal(signal.SIGTERM) is train._interrupt
+    assert signal.getsignal(signal.SIGTERM) is process_setup._interrupt
     os.kill(os.getpid(), signal.SIGTERM)
     time.sleep(5)  # the handler raises as soon as the signal arrives
     raise AssertionError("SIGTERM did not interrupt")
@@ -80,14 +80,14 @@ def _sigterm_self() -> None:
 def test_sigterm_raises_keyboard_interrupt_inside_the_block_only():
     before = signal.getsignal(signal.SIGTERM)
     with pytest.raises(KeyboardInterrupt, match="SIGTERM"):
-        with train.sigterm_as_interrupt():
+        with process_setup.sigterm_as_interrupt():
             _sigterm_self()
     assert signal.getsignal(signal.SIGTERM) is before
     # off the main thread no handler can be installed; the block still runs
     ran = []
 
     def in_thread() -> None:
-        with train.sigterm_as_interrupt():
+        with process_setup.sigterm_as_interrupt():
             ran.append(signal.getsignal(signal.SIGTERM))
 
     t = threading.Thread(target=in_thread)
@@ -97,12 +97,12 @@ def test_sigterm_raises_keyboard_interrupt_inside_the_block_only():
 
 
 def test_train_takes_the_interrupted_path_on_sigterm(tmp_path: Path, monkeypatch, capsys):
-    from exojax.pipeline import trainer
+    from exojax.pipeline import run_folder_train
 
     def fake_session(*args, **kwargs):
         _sigterm_self()
 
-    monkeypatch.setattr(trainer, "run_session", fake_session)
+    monkeypatch.setattr(run_folder_train, "run_session", fake_session)
     before = signal.getsignal(signal.SIGTERM)
     assert cli.main(["train", "--config", str(TINY), "--out", str(tmp_path / "run")]) == 130
     assert signal.getsignal(signal.SIGTERM) is before

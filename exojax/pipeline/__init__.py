@@ -2,7 +2,8 @@
 
 - `runs`: run-folder layout, creation rules (never overwrite), locking, run.json, CSV files.
 - `metrics`: the metrics.csv columns and progress lines.
-- `trainer`: one training session (fused chunks, metrics rows, checkpoints, export).
+- `run_folder_train`: one run folder's training (fused chunks, metrics rows, checkpoints, export).
 - `policy_io`: the run's policy export (manifest fields from the env), comparison, restore.
-- `train`, `export`, `sweep`: the CLI subcommand modules (jax imported inside `run`).
+- `train`, `export`, `sweep`, `ensemble`: the CLI subcommand modules (jax imported inside `run`).
+- `process_setup`: the training commands' process setup (device check, compile cache, SIGTERM).
 """

@@ -83,8 +83,7 @@ def run(args: argparse.Namespace) -> int:
     from exojax.pipeline import runs
     from exojax.pipeline import sweep_folder
     from exojax.pipeline import tensorboard as tb
-    from exojax.pipeline.train import sigterm_as_interrupt
-    from exojax.pipeline.trainer import check_devices, enable_compile_cache
+    from exojax.pipeline.process_setup import check_devices, enable_compile_cache, sigterm_as_interrupt
 
     if args.stop_after is not None and args.stop_after < 1:
         raise ConfigError(f"--stop-after {args.stop_after}: must be >= 1")

@@ -3,13 +3,8 @@
 from __future__ import annotations
 
 import argparse
-import contextlib
-import signal
 import sys
-import threading
-from collections.abc import Iterator
 from pathlib import Path
-from types import FrameType
 
 from exojax.config import ConfigError
 
@@ -37,36 +32,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "e.g. to fit a batch-queue time limit")
 
 
-def _interrupt(signum: int, frame: FrameType | None) -> None:
-    """Signal handler: raise KeyboardInterrupt, as Ctrl-C does."""
-    raise KeyboardInterrupt(f"signal {signal.Signals(signum).name}")
-
-
-@contextlib.contextmanager
-def sigterm_as_interrupt() -> Iterator[None]:
-    """Within the block SIGTERM raises KeyboardInterrupt; the previous handler is restored after.
-
-    A batch scheduler stops a job with SIGTERM, whose default action ends the process at once:
-    no log line, run.json left "running". As a KeyboardInterrupt it takes the Ctrl-C path,
-    which logs where to resume and records the run as interrupted.
-    """
-    if threading.current_thread() is not threading.main_thread():  # signal handlers are main-thread only
-        yield
-        return
-    previous = signal.signal(signal.SIGTERM, _interrupt)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, previous)
-
-
 def run(args: argparse.Namespace) -> int:
     """Create or reopen the run folder, lock it, train."""
     from exojax import __version__
     from exojax.experiment import load_experiment
     from exojax.pipeline import runs
     from exojax.pipeline import tensorboard as tb
-    from exojax.pipeline.trainer import check_devices, enable_compile_cache, run_session
+    from exojax.pipeline.process_setup import check_devices, enable_compile_cache, sigterm_as_interrupt
+    from exojax.pipeline.run_folder_train import run_session
 
     if args.stop_after is not None and args.stop_after < 1:
         raise ConfigError(f"--stop-after {args.stop_after}: must be >= 1")

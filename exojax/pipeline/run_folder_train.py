@@ -1,4 +1,4 @@
-"""`exojax train`'s session in a run folder: train (`exojax.pipeline.session`), then export the policy.
+"""One run folder's training (`exojax train`): train (`exojax.pipeline.session`), then export the policy.
 
 The learning itself is `ddpg.init` + one compiled `ddpg.make_train_chunk` (iterations fused
 under lax.scan, pmapped over the host devices); the host loop (`ddpg.run_chunks`, driven by
@@ -18,42 +18,11 @@ from pathlib import Path
 from typing import TextIO
 
 from exojax import __version__
-from exojax.config import ConfigError
 from exojax.experiment import ExperimentConfig, make_env, save_resolved
 from exojax.pipeline import policy_io
 from exojax.pipeline import runs
 from exojax.pipeline import tensorboard as tb
 from exojax.pipeline.session import STDERR, Member, RunLog, Session, SessionResult
-
-
-def enable_compile_cache() -> None:
-    """Keep compiled programs on disk (EXOJAX_COMPILE_CACHE, default ~/.cache/exojax/xla; "off" disables).
-
-    A second run of the same experiment then loads its MJX programs in seconds instead of
-    compiling them again; a cache directory already configured (the test suite's) wins.
-    """
-    import os
-
-    import jax
-
-    path = os.environ.get("EXOJAX_COMPILE_CACHE", str(Path.home() / ".cache" / "exojax" / "xla"))
-    if path.lower() in ("", "0", "off", "none") or jax.config.jax_compilation_cache_dir:
-        return
-    jax.config.update("jax_compilation_cache_dir", path)
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 2.0)
-
-
-def check_devices(cfg: ExperimentConfig) -> int:
-    """The XLA device count, after checking the batch sizes split evenly over it (before any folder is made)."""
-    import jax
-
-    n = jax.device_count()
-    for name in ("num_envs", "batch_size", "buffer_size"):
-        v = getattr(cfg.agent, name)
-        if v % n:
-            raise ConfigError(f"agent.{name} = {v} must be a multiple of the {n} XLA devices the batch is split "
-                              f"over (change it, or set EXOJAX_HOST_DEVICES to a divisor)")
-    return n
 
 
 def run_session(run_dir: Path, cfg: ExperimentConfig, *, resume: bool, require_checkpoint: bool = False,
