@@ -18,8 +18,8 @@ from pathlib import Path
 
 import pytest
 
-from exojax import cli
-from exojax.pipeline import policy_io, runs
+from exojax import cli, policy_write
+from exojax.pipeline import runs
 
 from eval_helpers import checkpoint_arrays
 
@@ -79,5 +79,5 @@ def test_sigkill_mid_run_then_resume_is_bitwise_the_uninterrupted_run(tmp_path: 
     a, b = checkpoint_arrays(full), checkpoint_arrays(killed)
     assert len(a) == len(b) and all((x == y).all() and x.dtype == y.dtype for x, y in zip(a, b))
     assert _rows(full) == _rows(killed) and len(_rows(full)) == 12
-    assert policy_io.same_export(full / runs.POLICY, killed / runs.POLICY)
+    assert policy_write.same(full / runs.POLICY, killed / runs.POLICY)
     assert runs.read_run_json(killed)["status"] == "complete"

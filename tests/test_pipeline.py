@@ -23,6 +23,7 @@ import tensorboardX  # noqa: F401  (a dev dependency: the TensorBoard checks run
 
 from exojax import __version__, cli
 from exojax import policy as np_policy
+from exojax import policy_write
 from exojax.experiment import load_experiment, make_env
 from exojax.pipeline import metrics as mlib
 from exojax.pipeline import policy_io, runs
@@ -111,7 +112,7 @@ def test_resume_equals_uninterrupted_bitwise(full_run: Path, resumed_run: dict):
     assert len(resumed_run["rows_before"]) == 2
     a, b = checkpoint_arrays(full_run), checkpoint_arrays(out)
     assert len(a) == len(b) and all(x.dtype == y.dtype and np.array_equal(x, y, equal_nan=True) for x, y in zip(a, b))
-    assert policy_io.same_export(full_run / "policy", out / "policy")
+    assert policy_write.same(full_run / "policy", out / "policy")
     ra, rb = runs.read_csv(full_run / runs.METRICS), runs.read_csv(out / runs.METRICS)
     strip = lambda rows: [{k: v for k, v in r.items() if k not in TIMING} for r in rows]  # noqa: E731
     assert strip(ra) == strip(rb)  # chunk 2's orphan row was dropped and recomputed identically
@@ -225,7 +226,7 @@ def test_export_numpy_policy_matches_jax(full_run: Path, root: Path, capsys):
     assert cli.main(["export", str(full_run), "--force"]) == 0
     assert "policy replaced" in capsys.readouterr().out
     assert cli.main(["export", str(full_run), "--out", str(root / "exported")]) == 0
-    assert policy_io.same_export(full_run / "policy", root / "exported")
+    assert policy_write.same(full_run / "policy", root / "exported")
 
     # train.export_actor = "target" exports the Polyak-averaged actor instead
     target_cfg = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, export_actor="target"))

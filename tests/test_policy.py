@@ -1,4 +1,4 @@
-"""Policy export: actor.npz + manifest.json; the numpy loader matches the JAX actor; no jax import."""
+"""Policy export: actor.npz + manifest.json; the numpy loader matches the JAX actor; reader and writer import no jax."""
 
 import json
 import subprocess
@@ -65,8 +65,12 @@ import importlib.util, numpy as np
 spec = importlib.util.spec_from_file_location("exojax_policy", {str(Path(policy_lib.__file__))!r})
 mod = importlib.util.module_from_spec(spec); spec.loader.exec_module(mod)
 p = mod.load({str(tmp_path / "p")!r})
-print(p(np.zeros(2)).shape, "jax" in sys.modules)
+from exojax import policy_write  # the format's writer is numpy-only too
+layers = [(np.eye(2), np.zeros(2)), (np.ones((2, 1)), np.zeros(1))]
+m, a = policy_write.contents(layers, obs_mean=np.zeros(2), obs_std=np.ones(2), normalize=False, obs_clip=5.0)
+q = mod.load(policy_write.write({str(tmp_path / "w")!r}, m, a))
+print(p(np.zeros(2)).shape, round(float(q(np.ones(2))[0]), 6), "jax" in sys.modules)
 """
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr
-    assert out.stdout.split() == ["(1,)", "False"]
+    assert out.stdout.split() == ["(1,)", str(round(float(np.tanh(2.0)), 6)), "False"]

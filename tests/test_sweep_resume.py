@@ -15,9 +15,9 @@ import jax
 import numpy as np
 import pytest
 
-from exojax import __version__, cli
+from exojax import __version__, cli, policy_write
 from exojax.experiment import load_experiment, save_resolved
-from exojax.pipeline import policy_io, runs
+from exojax.pipeline import runs
 from exojax.pipeline.sweep_folder import SweepSpec
 from exojax.pipeline.sweep_grid import members_of
 
@@ -133,7 +133,7 @@ def test_stopped_crashed_and_resumed_sweep_equals_the_uninterrupted_one_bitwise(
     for k in range(2):
         a, b = full / "members" / str(k), part / "members" / str(k)
         assert _same(checkpoint_arrays(a), checkpoint_arrays(b))
-        assert policy_io.same_export(a / runs.POLICY, b / runs.POLICY)
+        assert policy_write.same(a / runs.POLICY, b / runs.POLICY)
         ra, rb = runs.read_csv(a / runs.METRICS), runs.read_csv(b / runs.METRICS)
         assert [int(r["env_steps"]) for r in rb] == [200, 400, 600, 800]
         assert strip(ra) == strip(rb)  # chunk 2's orphan rows were dropped and recomputed identically

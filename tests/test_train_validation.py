@@ -18,6 +18,7 @@ import pytest
 
 from exojax import cli
 from exojax import policy as np_policy
+from exojax import policy_write
 from exojax.agents.ddpg.checkpoint import load_extra, load_meta
 from exojax.config import ConfigError
 from exojax.experiment import experiment_from_dict, make_env
@@ -122,7 +123,7 @@ def test_metrics_rows_curve_and_the_best_export(full: Path):
     again = full.parent / "full-export"
     policy_io.export_params(best, cfg, make_env(cfg.env), again, step=meta["iteration"], env_steps=meta["env_steps"],
                             selected=policy_io.selection(meta))
-    assert policy_io.same_export(full / "policy", again)
+    assert policy_write.same(full / "policy", again)
 
 
 def test_exojax_export_of_a_best_run_reexports_the_best(full: Path, capsys):
@@ -151,7 +152,7 @@ def test_resume_with_validation_is_bitwise_and_keeps_the_best(full: Path, resume
     ra, rb = runs.read_csv(full / runs.METRICS), runs.read_csv(resumed / runs.METRICS)
     assert _strip(ra) == _strip(rb)  # val_* columns included: same evaluation points, same numbers
     assert _same_arrays(checkpoint_arrays(full), checkpoint_arrays(resumed))
-    assert policy_io.same_export(full / "policy", resumed / "policy")
+    assert policy_write.same(full / "policy", resumed / "policy")
     assert runs.read_run_json(full)["export"] == runs.read_run_json(resumed)["export"]
     (ma, pa), (mb, pb) = _best(full, 200), _best(resumed, 200)
     assert ma == mb and _same_tree(pa, pb)

@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from exojax import policy as np_policy
+from exojax import policy_write
 from exojax.config import ConfigError
 from exojax.pipeline import runs
 
@@ -95,23 +96,14 @@ def build(members: list[Path], folder: Path) -> dict[str, Any]:
         raise ConfigError(f"ensemble of {', '.join(map(str, members))}: {err}") from None
     wide = combined.widest
     names = [f"member_{i}" for i in range(len(members))]
-    manifest = {
-        "format": np_policy.ENSEMBLE_FORMAT, "version": 1, "combine": "mean of the members' actions",
-        "members": names,
-        "sources": [{"member": n, "run": str(m), "seed": c.seed, "experiment": c.name,
-                     "checkpoint": p.manifest.get("checkpoint")} for n, m, c, p in zip(names, members, cfgs, pols)],
-        "observation_layout": combined.observation_layout,
-        "action": pols[0].manifest["action"],
-    }
-    if any(idx is not None for idx in combined.obs_index):
-        manifest["observation_member"] = names[wide]
-        manifest["member_observations"] = {n: None if idx is None else idx.tolist()
-                                           for n, idx in zip(names, combined.obs_index)}
+    sources = [{"member": n, "run": str(m), "seed": c.seed, "experiment": c.name,
+                "checkpoint": p.manifest.get("checkpoint")} for n, m, c, p in zip(names, members, cfgs, pols)]
+    manifest = policy_write.ensemble_manifest(names, combined, sources)
     folder.mkdir(parents=True, exist_ok=True)
     policy = folder / runs.POLICY
     for n, m in zip(names, members):
         shutil.copytree(m / runs.POLICY, policy / n)
-    (policy / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
+    policy_write.write_manifest(policy, manifest)
     seeds = ", ".join(str(c.seed) for c in cfgs)
     shared = "env and eval are every member's" if "observation_member" not in manifest else \
         "env and eval are every member's but env.obs, where this member observes the most"

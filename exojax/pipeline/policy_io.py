@@ -3,20 +3,19 @@
 The manifest carries what a user of the policy needs besides the network: the observation
 layout, action names (exo_<joint>_<side>), the torque limit (action +1 = +limit N m), the
 env config, and which checkpoint / experiment it came from. Nothing time-dependent goes in,
-so exporting the same checkpoint twice gives identical files (`same_export` can tell a stale
-or foreign export from an up-to-date one).
+so exporting the same checkpoint twice gives identical files (`exojax.policy_write.same`
+tells a stale or foreign export from an up-to-date one). The files are written by
+`exojax.policy_write`, beside their reader `exojax.policy`.
 """
 
 from __future__ import annotations
 
-import json
-import shutil
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from exojax import policy_write
 from exojax.config import to_dict
 from exojax.experiment import ExperimentConfig, action_names, action_scales
 
@@ -55,79 +54,38 @@ def manifest_extra(cfg: ExperimentConfig, env: Any, *, step: int, env_steps: int
     }
 
 
-def _export_kwargs(params: Any, cfg: ExperimentConfig, env: Any, step: int, env_steps: int,
-                   selected: dict[str, Any] | None) -> tuple[Any, dict[str, Any]]:
+def contents(params: Any, cfg: ExperimentConfig, env: Any, *, step: int, env_steps: int,
+             selected: dict[str, Any] | None = None) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """(manifest, arrays) of one member's unreplicated `ddpg.Params` as the run exports them (the actor
+    `train.export_actor` names, the env's manifest fields)."""
+    from exojax.agents.ddpg.export import policy_contents
+
     if cfg.train.export_actor == "target":  # the Polyak-averaged actor is the policy
         params = params.replace(actor=params.target_actor)
     scale, unit = action_scales(cfg.env)
-    return params, {"manifest_extra": manifest_extra(cfg, env, step=step, env_steps=env_steps, selected=selected),
-                    "action_scale": scale, "action_names": action_names(cfg.env), "action_unit": unit}
+    return policy_contents(params, cfg.agent, action_scale=scale, action_names=action_names(cfg.env), action_unit=unit,
+                           manifest_extra=manifest_extra(cfg, env, step=step, env_steps=env_steps, selected=selected))
 
 
 def export_params(params: Any, cfg: ExperimentConfig, env: Any, folder: str | Path, *, step: int,
                   env_steps: int, selected: dict[str, Any] | None = None) -> Path:
-    """Write one member's unreplicated `ddpg.Params` as a policy folder (the actor `train.export_actor` names)."""
-    from exojax.agents import ddpg
-
-    params, kwargs = _export_kwargs(params, cfg, env, step, env_steps, selected)
-    return ddpg.export_policy(params, cfg.agent, folder, **kwargs)
+    """Write one member's unreplicated `ddpg.Params` as a policy folder (`contents`)."""
+    return policy_write.write(folder, *contents(params, cfg, env, step=step, env_steps=env_steps, selected=selected))
 
 
 def policy_of(params: Any, cfg: ExperimentConfig, env: Any, *, step: int, env_steps: int) -> Any:
     """The policy `export_params` would write, in memory: an `exojax.policy.Policy` (no files)."""
     from exojax import policy as np_policy
-    from exojax.agents.ddpg.export import policy_contents
 
-    params, kwargs = _export_kwargs(params, cfg, env, step, env_steps, None)
-    manifest, arrays = policy_contents(params, cfg.agent, **kwargs)
-    return np_policy.Policy(manifest, arrays)
-
-
-def same_export(a: str | Path, b: str | Path) -> bool:
-    """True when two policy folders hold the same manifest and bitwise the same arrays."""
-    a, b = Path(a), Path(b)
-    try:
-        if json.loads((a / "manifest.json").read_text()) != json.loads((b / "manifest.json").read_text()):
-            return False
-        with np.load(a / "actor.npz", allow_pickle=False) as x, np.load(b / "actor.npz", allow_pickle=False) as y:
-            if sorted(x.files) != sorted(y.files):
-                return False
-            return all(x[k].dtype == y[k].dtype and np.array_equal(x[k], y[k]) for k in x.files)
-    except (OSError, ValueError):
-        return False
+    return np_policy.Policy(*contents(params, cfg, env, step=step, env_steps=env_steps))
 
 
 def export_safely(params: Any, cfg: ExperimentConfig, env: Any, folder: str | Path, *, step: int, env_steps: int,
                   force: bool = False, selected: dict[str, Any] | None = None) -> tuple[Path, str]:
-    """Export to `folder` without silently replacing a different export there.
-
-    Returns (folder, what): "written" (new), "unchanged" (identical export already there) or
-    "replaced" (differed, force=True). A differing export without force raises FileExistsError.
-    """
-    folder = Path(folder)
-    if not folder.exists() or (folder.is_dir() and not any(folder.iterdir())):
-        export_params(params, cfg, env, folder, step=step, env_steps=env_steps, selected=selected)
-        return folder, "written"
-    if not folder.is_dir():
-        raise FileExistsError(f"{folder} exists and is not a folder")
-    folder.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=".policy-", dir=folder.parent))
-    try:
-        export_params(params, cfg, env, tmp, step=step, env_steps=env_steps, selected=selected)
-        if same_export(tmp, folder):
-            return folder, "unchanged"
-        if not force:
-            raise FileExistsError(f"{folder} already holds a different policy export (other checkpoint, config or "
-                                  "files); refusing to overwrite it: pass --force to replace it, or --out "
-                                  "another folder")
-        old = folder.with_name(folder.name + ".old")
-        shutil.rmtree(old, ignore_errors=True)
-        folder.replace(old)
-        tmp.replace(folder)
-        shutil.rmtree(old, ignore_errors=True)
-        return folder, "replaced"
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+    """Export to `folder` without silently replacing a different export there (`exojax.policy_write.write_safely`:
+    (folder, "written" | "unchanged" | "replaced"); a differing export without force raises FileExistsError)."""
+    manifest, arrays = contents(params, cfg, env, step=step, env_steps=env_steps, selected=selected)
+    return policy_write.write_safely(folder, manifest, arrays, force=force)
 
 
 def restore_params(cfg: ExperimentConfig, env: Any, checkpoint_dir: str | Path, *, step: int | None = None
