@@ -20,6 +20,7 @@ import platform
 import shutil
 from pathlib import Path
 
+from exojax.pipeline.runs import ATTEMPTS, read_run_json
 from exojax.policy import ENSEMBLE_FORMAT
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -83,15 +84,15 @@ def main() -> None:
         if f.is_file():
             shutil.copy2(f, out / f.name)
 
-    info = json.loads((run / "run.json").read_text())
+    info = read_run_json(run)  # also an older run.json
     with (run / "metrics.csv").open() as fh:
         rows = list(csv.DictReader(fh))
     if not rows:
         raise SystemExit(f"{run / 'metrics.csv'} has no rows: the run never finished a chunk")
     last = rows[-1]
-    sessions = info.get("sessions", [])
-    train_s = sum(float(s.get("train_s") or 0.0) for s in sessions)
-    compile_s = sum(float(s.get("init_compile_s") or 0.0) + float(s.get("chunk_compile_s") or 0.0) for s in sessions)
+    attempts = info.get(ATTEMPTS, [])
+    train_s = sum(float(a.get("train_s") or 0.0) for a in attempts)
+    compile_s = sum(float(a.get("init_compile_s") or 0.0) + float(a.get("chunk_compile_s") or 0.0) for a in attempts)
     env_steps, updates = int(float(last["env_steps"])), int(float(last["updates"]))
     summary = {
         "env_steps": env_steps,

@@ -49,16 +49,16 @@ def test_only_input_errors_are_reported_without_a_traceback(tmp_path: Path, monk
     from exojax.config import ConfigError
 
     def fail(error: Exception):
-        def fake_session(*args, **kwargs):
+        def fake_training(*args, **kwargs):
             raise error
-        return fake_session
+        return fake_training
 
     from exojax.pipeline import run_folder_train
 
-    monkeypatch.setattr(run_folder_train, "run_session", fail(ConfigError("bad input, named")))
+    monkeypatch.setattr(run_folder_train, "train_run_folder", fail(ConfigError("bad input, named")))
     assert cli.main(["train", "--config", str(TINY), "--out", str(tmp_path / "a")]) == 2
     assert "exojax train: error: bad input, named" in capsys.readouterr().err
-    monkeypatch.setattr(run_folder_train, "run_session", fail(ValueError("a bug")))
+    monkeypatch.setattr(run_folder_train, "train_run_folder", fail(ValueError("a bug")))
     with pytest.raises(ValueError, match="a bug"):  # not an input error: the traceback stays
         cli.main(["train", "--config", str(TINY), "--out", str(tmp_path / "b")])
 
@@ -99,10 +99,10 @@ def test_sigterm_raises_keyboard_interrupt_inside_the_block_only():
 def test_train_takes_the_interrupted_path_on_sigterm(tmp_path: Path, monkeypatch, capsys):
     from exojax.pipeline import run_folder_train
 
-    def fake_session(*args, **kwargs):
+    def fake_training(*args, **kwargs):
         _sigterm_self()
 
-    monkeypatch.setattr(run_folder_train, "run_session", fake_session)
+    monkeypatch.setattr(run_folder_train, "train_run_folder", fake_training)
     before = signal.getsignal(signal.SIGTERM)
     assert cli.main(["train", "--config", str(TINY), "--out", str(tmp_path / "run")]) == 130
     assert signal.getsignal(signal.SIGTERM) is before

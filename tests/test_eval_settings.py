@@ -255,7 +255,7 @@ def test_train_evaluate_prints_the_result_table(tmp_path: Path, monkeypatch, cap
     summary = {"out_dir": str(run_dir / "eval" / "policy"), "stages": {1: {
         "overall": [{"joint": j, "mae_deg_mean": 1.0, "mae_deg_sd": 0.25, "episodes": 2} for j in JOINTS],
         "episodes": 2, "failures": 0, "markdown": str(run_dir / "eval" / "policy" / "stage1.md"), "wall_s": 5.0}}}
-    monkeypatch.setattr(run_folder_train, "run_session", lambda run_dir, cfg, **kw: run_folder_train.SessionResult(
+    monkeypatch.setattr(run_folder_train, "train_run_folder", lambda run_dir, cfg, **kw: run_folder_train.AttemptResult(
         run_dir, True, 800, 800, 4, 1.0, 1.0))
     monkeypatch.setattr(export, "load_evaluate_run", lambda: lambda *a, **kw: summary)
     tiny = Path(__file__).resolve().parents[1] / "experiments" / "tiny.toml"

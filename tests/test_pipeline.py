@@ -38,6 +38,13 @@ def _train(*args: str) -> int:
     return cli.main(["train", *args, "--progress", "lines"]) if "--resume" not in args else cli.main(["train", *args])
 
 
+def _as_older_run_json(folder: Path) -> None:
+    """Rewrite run.json as older exojax versions wrote it: the list of attempts under the key "sessions"."""
+    path = folder / runs.RUN_JSON
+    info = json.loads(path.read_text())
+    path.write_text(json.dumps({("sessions" if k == runs.ATTEMPTS else k): v for k, v in info.items()}, indent=2))
+
+
 @pytest.fixture(scope="module")
 def root(tmp_path_factory) -> Path:
     return tmp_path_factory.mktemp("pipeline")
@@ -60,6 +67,7 @@ def resumed_run(root: Path, full_run: Path) -> dict:
     rows_before = runs.read_csv(out / runs.METRICS)
     status_before = runs.read_run_json(out)["status"]
     shutil.rmtree(ck / str(max(steps_before)))  # the crash: chunk 2's row was written, its checkpoint not
+    _as_older_run_json(out)
     assert cli.main(["train", "--resume", str(out)]) == 0
     return {"dir": out, "steps_before": steps_before, "rows_before": rows_before, "status_before": status_before}
 
@@ -98,7 +106,7 @@ def test_train_writes_run_folder(full_run: Path):
     assert "compiled:" in log and "env steps/s" in log and "policy written" in log
     info = runs.read_run_json(full_run)
     assert info["status"] == "complete" and info["devices"] == jax.device_count()
-    assert info["sessions"][0]["chunk_compile_s"] > 0
+    assert info["attempts"][0]["chunk_compile_s"] > 0
     from exojax.agents import ddpg
 
     assert ddpg.latest_step(full_run / runs.CHECKPOINTS) == 200
@@ -117,8 +125,20 @@ def test_resume_equals_uninterrupted_bitwise(full_run: Path, resumed_run: dict):
     strip = lambda rows: [{k: v for k, v in r.items() if k not in TIMING} for r in rows]  # noqa: E731
     assert strip(ra) == strip(rb)  # chunk 2's orphan row was dropped and recomputed identically
     info = runs.read_run_json(out)
-    assert [s["resumed"] for s in info["sessions"]] == [False, True] and info["status"] == "complete"
+    assert [s["resumed"] for s in info["attempts"]] == [False, True] and info["status"] == "complete"
     assert "resumed from checkpoint" in (out / runs.LOG).read_text()
+    # the run.json of an older version (the fixture's) is resumed, and written back with the new key only
+    assert "sessions" not in json.loads((out / runs.RUN_JSON).read_text())
+
+
+def test_an_older_run_json_gives_its_attempts_under_the_new_key(tmp_path: Path):
+    attempts = [{"started": "2024-01-01 00:00:00", "resumed": False, "status": "complete", "train_s": 2.5}]
+    runs.write_run_json(tmp_path, {"status": "complete", runs.ATTEMPTS: attempts, "devices": 2})
+    _as_older_run_json(tmp_path)
+    assert list(runs.read_run_json(tmp_path)) == ["status", runs.ATTEMPTS, "devices"]  # same place
+    assert runs.read_run_json(tmp_path)[runs.ATTEMPTS] == attempts
+    (tmp_path / runs.RUN_JSON).write_text(json.dumps({"sessions": [], runs.ATTEMPTS: attempts}))
+    assert runs.read_run_json(tmp_path)[runs.ATTEMPTS] == attempts  # the new key wins where both are
 
 
 def test_tensorboard_events_equal_metrics_after_a_crash_and_resume(resumed_run: dict):
@@ -138,7 +158,7 @@ def test_tensorboard_events_equal_metrics_after_a_crash_and_resume(resumed_run: 
         assert want and events[tag] == want, tag
     numeric = {k for r in rows for k, v in r.items() if k != "env_steps" and v != "" and math.isfinite(float(v))}
     assert set(events) == numeric  # every column a row has, none made up
-    assert [step for step, _ in events["compile_s"]] == [200, 400]  # the first row of each session
+    assert [step for step, _ in events["compile_s"]] == [200, 400]  # the first row of each training attempt
 
 
 def test_refuses_to_overwrite(full_run: Path, root: Path, capsys):

@@ -126,7 +126,7 @@ def test_stopped_crashed_and_resumed_sweep_equals_the_uninterrupted_one_bitwise(
     assert cli.main(["sweep", "--resume", str(part)]) == 0
 
     info = runs.read_run_json(part)
-    assert info["status"] == "complete" and [s["resumed"] for s in info["sessions"]] == [False, True]
+    assert info["status"] == "complete" and [s["resumed"] for s in info["attempts"]] == [False, True]
     assert "resumed from checkpoint" in (part / runs.SWEEP_LOG).read_text()
     assert _same(_sweep_arrays(full), _sweep_arrays(part))
     strip = lambda rows: [{k: v for k, v in r.items() if k not in TIMING} for r in rows]  # noqa: E731
@@ -149,7 +149,7 @@ def test_sigterm_during_training_records_an_interrupted_sweep(tmp_path: Path, mo
     import time
 
     from exojax.agents import ddpg
-    from exojax.pipeline import session
+    from exojax.pipeline import training_attempt
 
     class Killed:  # the host loop, stopped by the scheduler before its first chunk ends
         def __init__(self, chunk, state, **kw) -> None:
@@ -162,10 +162,10 @@ def test_sigterm_during_training_records_an_interrupted_sweep(tmp_path: Path, mo
 
     before = signal.getsignal(signal.SIGTERM)
     monkeypatch.setattr(ddpg, "run_chunks", Killed)
-    monkeypatch.setattr(session, "compile_chunk", lambda chunk, state: (None, 0.0))  # nothing runs: no compile
+    monkeypatch.setattr(training_attempt, "compile_chunk", lambda chunk, state: (None, 0.0))  # nothing runs: no compile
     out = tmp_path / "killed"
     assert cli.main(["sweep", "--config", str(TINY), "--seeds", "0-1", "--no-eval", "--out", str(out)]) == 130
     info = runs.read_run_json(out)
-    assert info["status"] == "interrupted" and info["sessions"][-1]["status"] == "interrupted"
+    assert info["status"] == "interrupted" and info["attempts"][-1]["status"] == "interrupted"
     assert f"continue with `exojax sweep --resume {out}`" in capsys.readouterr().err
     assert not (out / runs.LOCK).exists() and signal.getsignal(signal.SIGTERM) is before

@@ -156,7 +156,7 @@ def test_resume_with_validation_is_bitwise_and_keeps_the_best(full: Path, resume
     assert runs.read_run_json(full)["export"] == runs.read_run_json(resumed)["export"]
     (ma, pa), (mb, pb) = _best(full, 200), _best(resumed, 200)
     assert ma == mb and _same_tree(pa, pb)
-    # the resumed session started from chunk 2's checkpoint: its best came from the checkpoint
+    # the resumed run started from chunk 2's checkpoint: its best came from the checkpoint
     means = [float(r["val_mae_mean_deg"]) for r in ra[:2]]
     m100, p100 = _best(resumed, 100)
     assert m100["iteration"] == 50 * (int(np.argmin(means)) + 1) and m100["val_mae_mean_deg"] == min(means)

@@ -8,7 +8,7 @@ episode_return (mean return of those episodes), episode_length, reward_mean (per
 mae_<joint>_deg for each tracked joint, terminations (physics failures), critic_loss,
 actor_loss, q_mean, utd, env_steps_per_s, updates_per_s, wall_s (this chunk, compile
 excluded), elapsed_s (training wall time so far, this process and those before it),
-compile_s (only in the first row of a session: compiling the chunk, kept out of wall_s).
+compile_s (only in the first row of a training attempt: compiling the chunk, kept out of wall_s).
 
 With train.eval_every > 0, after those: val_mae_<joint>_deg (validation protocol, mean over
 its episodes of the per-episode MAE), val_mae_mean_deg (their mean over the joints, what

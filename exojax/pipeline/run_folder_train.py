@@ -1,10 +1,10 @@
-"""One run folder's training (`exojax train`): train (`exojax.pipeline.session`), then export the policy.
+"""One run folder's training (`exojax train`): train (`exojax.pipeline.training_attempt`), then export the policy.
 
 The learning itself is `ddpg.init` + one compiled `ddpg.make_train_chunk` (iterations fused
 under lax.scan, pmapped over the host devices); the host loop (`ddpg.run_chunks`, driven by
-`session.Session`) only runs between chunks. The chunk is compiled ahead of time
+`training_attempt.TrainingAttempt`) only runs between chunks. The chunk is compiled ahead of time
 (`lower().compile()`), so compile time is measured and reported apart from training time. A
-resumed session restores the whole TrainState from the newest checkpoint and continues with
+resumed run restores the whole TrainState from the newest checkpoint and continues with
 the same chunking: its final state is bitwise the state of an uninterrupted run (replay
 buffer included; with train.save_buffer = false the buffer restarts empty and the resumed
 run differs). With train.eval_every the validation protocol runs between chunks
@@ -22,12 +22,12 @@ from exojax.experiment import ExperimentConfig, make_env, save_resolved
 from exojax.pipeline import policy_io
 from exojax.pipeline import runs
 from exojax.pipeline import tensorboard as tb
-from exojax.pipeline.session import STDERR, Member, RunLog, Session, SessionResult
+from exojax.pipeline.training_attempt import STDERR, Member, RunLog, TrainingAttempt, AttemptResult
 
 
-def run_session(run_dir: Path, cfg: ExperimentConfig, *, resume: bool, require_checkpoint: bool = False,
+def train_run_folder(run_dir: Path, cfg: ExperimentConfig, *, resume: bool, require_checkpoint: bool = False,
                 stop_after: int | None = None, progress: str | None = None, stream: TextIO | None = STDERR,
-                argv: list[str] | None = None) -> SessionResult:
+                argv: list[str] | None = None) -> AttemptResult:
     """Train (or continue) the run in `run_dir` to `cfg.train.num_env_steps` (whole chunks).
 
     resume: continue from the newest checkpoint if there is one (require_checkpoint: refuse
@@ -53,25 +53,25 @@ def run_session(run_dir: Path, cfg: ExperimentConfig, *, resume: bool, require_c
         from exojax.pipeline.validation import TrainingValidation
 
         val = TrainingValidation(cfg, env, Validator(cfg))
-    session = Session(run_dir, cfg, [Member(run_dir, cfg, val)], env, stacked=False, log=log, command="train",
+    attempt = TrainingAttempt(run_dir, cfg, [Member(run_dir, cfg, val)], env, stacked=False, log=log, command="train",
                       info=runs.read_run_json(run_dir))
     header = (f"exojax {__version__} train: run {run_dir} ({cfg.name}, seed {cfg.seed}), {jax.device_count()} XLA "
               f"{jax.devices()[0].platform} device(s)")
-    state = session.start(resume=resume, require_checkpoint=require_checkpoint, argv=argv, header=header,
+    state = attempt.start(resume=resume, require_checkpoint=require_checkpoint, argv=argv, header=header,
                           restart_hint=f"start the run again with `exojax train --config {run_dir / runs.CONFIG} "
                                        "--out NEW_FOLDER`")
-    state, complete = session.train(state, stop_after=stop_after, progress=progress)
+    state, complete = attempt.train(state, stop_after=stop_after, progress=progress)
     if not complete:
-        return session.finish("stopped")
+        return attempt.finish("stopped")
     params = ddpg.unreplicate(state.params)
     env_steps = int(np.asarray(jax.device_get(state.env_steps)).reshape(-1)[0])
-    step, selected = session.done_iters, None
+    step, selected = attempt.done_iters, None
     if val is not None:
         params, step, env_steps, selected = val.export_choice(params, step, env_steps)
         if val.summary() is not None:
-            session.info["export"] = val.summary()
+            attempt.info["export"] = val.summary()
     folder, what = policy_io.export_safely(params, cfg, env, run_dir / runs.POLICY, step=step, env_steps=env_steps,
                                            selected=selected)
     chosen = f", the best validation at env step {env_steps:,d}" if selected else ""
     log(f"policy {what}: {folder} (actor.npz + manifest.json{chosen})")
-    return session.finish("complete")
+    return attempt.finish("complete")

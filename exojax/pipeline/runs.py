@@ -33,6 +33,8 @@ SWEEP_CONFIG = "sweep.toml"  # a sweep folder's shared config (its members' conf
 SWEEP_LOG = "sweep.log"
 MEMBERS = "members"  # a sweep folder's members/<k>/ run folders
 RUN_JSON = "run.json"
+ATTEMPTS = "attempts"  # run.json's list of training attempts: one entry per process that trained the folder
+_ATTEMPTS_BEFORE = "sessions"  # older run.json files hold that list under this key: read as ATTEMPTS
 METRICS = "metrics.csv"
 LOG = "train.log"
 CHECKPOINTS = "checkpoints"
@@ -176,14 +178,17 @@ def _alive(owner: dict[str, Any]) -> bool:
 
 
 def read_run_json(run_dir: str | Path) -> dict[str, Any]:
-    """`run.json` of a run folder ({} when absent)."""
+    """`run.json` of a run folder ({} when absent); an older file's list of attempts comes under `ATTEMPTS`."""
     path = Path(run_dir) / RUN_JSON
     if not path.is_file():
         return {}
     try:
-        return json.loads(path.read_text())
+        info = json.loads(path.read_text())
     except ValueError as err:
         raise ConfigError(f"{path}: not valid JSON: {err}") from None
+    if isinstance(info, dict) and _ATTEMPTS_BEFORE in info and ATTEMPTS not in info:
+        info = {(ATTEMPTS if k == _ATTEMPTS_BEFORE else k): v for k, v in info.items()}  # same place, new key
+    return info
 
 
 def write_run_json(run_dir: str | Path, info: dict[str, Any]) -> None:

@@ -124,22 +124,22 @@ def run_sweep(out: Path, spec: SweepSpec, *, resume: bool, require_checkpoint: b
     from exojax.pipeline.sweep_summary import summarize, write_tables
     from exojax.pipeline.sweep_train import train_sweep
 
-    session, state, complete = train_sweep(out, spec, resume=resume, require_checkpoint=require_checkpoint,
+    attempt, state, complete = train_sweep(out, spec, resume=resume, require_checkpoint=require_checkpoint,
                                            stop_after=stop_after, progress=progress, argv=sys.argv[1:])
     if not complete:
-        session.finish("stopped")
+        attempt.finish("stopped")
         print(f"sweep folder: {out}  (stopped; continue with `exojax sweep --resume {out}`)")
         return 0
-    export_members(session, state)
+    export_members(attempt, state)
     names = [k for k, _ in spec.grid]
-    members = session.info["members"]
+    members = attempt.info["members"]
     evaluate_run = load_evaluate_run() if spec.evaluate else None
-    results = evaluate_members(session, members, spec.stages, evaluate_run)
+    results = evaluate_members(attempt, members, spec.stages, evaluate_run)
     rows = summarize(results, names)
     if spec.ensemble:
-        rows += ensemble_rows(out, [m.dir for m in session.members], spec.stages, evaluate_run, names, session.log)
+        rows += ensemble_rows(out, [m.dir for m in attempt.members], spec.stages, evaluate_run, names, attempt.log)
     paths = write_tables(out, rows, results, names, f"Sweep {spec.cfg.name}: {len(members)} members")
-    session.finish("complete")
-    session.log(f"summary: {', '.join(str(p) for p in paths)}")
+    attempt.finish("complete")
+    attempt.log(f"summary: {', '.join(str(p) for p in paths)}")
     print(paths[1].read_text(), file=sys.stdout)
     return 0

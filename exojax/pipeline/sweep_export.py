@@ -6,18 +6,18 @@ import math
 from typing import Any
 
 from exojax.pipeline import policy_io, runs
-from exojax.pipeline.session import Session, member_tree
+from exojax.pipeline.training_attempt import TrainingAttempt, member_tree
 
 
-def export_members(session: Session, state: Any) -> None:
+def export_members(attempt: TrainingAttempt, state: Any) -> None:
     """Give every member folder its own checkpoint (single-run layout) and policy/, as `exojax train` does."""
     import jax
     import numpy as np
 
     from exojax.agents import ddpg
 
-    cfg = session.cfg
-    for i, m in enumerate(session.members):
+    cfg = attempt.cfg
+    for i, m in enumerate(attempt.members):
         mstate = member_tree(state, i, stacked=True)
         ckdir = m.dir / runs.CHECKPOINTS
         step = ddpg.iteration_of(mstate)
@@ -30,28 +30,28 @@ def export_members(session: Session, state: Any) -> None:
         if m.val is not None:
             params, mstep, env_steps, selected = m.val.export_choice(params, step, env_steps)
             extra = {"export": m.val.summary()} if m.val.summary() is not None else {}
-        policy_io.export_safely(params, m.cfg, session.env, m.dir / runs.POLICY, step=mstep, env_steps=env_steps,
+        policy_io.export_safely(params, m.cfg, attempt.env, m.dir / runs.POLICY, step=mstep, env_steps=env_steps,
                                 selected=selected)
         runs.write_run_json(m.dir, {"exojax_version": m.cfg.exojax_version, "jax_version": jax.__version__,
-                                    "devices": session.info["devices"], "status": "complete",
-                                    "sweep": str(session.root), "member": i, **extra})
-    session.log(f"exported {len(session.members)} policies to {session.root / runs.MEMBERS}/<k>/policy")
+                                    "devices": attempt.info["devices"], "status": "complete",
+                                    "sweep": str(attempt.root), "member": i, **extra})
+    attempt.log(f"exported {len(attempt.members)} policies to {attempt.root / runs.MEMBERS}/<k>/policy")
 
 
-def evaluate_members(session: Session, members: list[dict[str, Any]], stages: tuple[int | str, ...],
+def evaluate_members(attempt: TrainingAttempt, members: list[dict[str, Any]], stages: tuple[int | str, ...],
                      evaluate_run: Any) -> list[dict[str, Any]]:
     """Per member: {**member, "mae": {source: {joint: MAE deg}}, "final_return"}; source train = the last chunk's
     training episodes, stage<s> / val = `evaluate_run` on the member's policy (skipped when it is None)."""
     from exojax.eval.protocol import stage_prefix
 
     results = []
-    for mem, m in zip(members, session.members):
+    for mem, m in zip(members, attempt.members):
         last = m.rows[-1] if m.rows else {}
-        mae = {"train": {j: float(last.get(f"mae_{j}_deg", math.nan)) for j in session.joints}}
+        mae = {"train": {j: float(last.get(f"mae_{j}_deg", math.nan)) for j in attempt.joints}}
         if evaluate_run is not None:
             res = evaluate_run(m.dir, stages=stages, controller="policy", engine="mjx")
             for s in stages:
                 mae[stage_prefix(s)] = runs.eval_overall(res, m.dir, s)
-            session.log(f"evaluated member {mem['member']} (seed {mem['seed']}, {mem['hparams']})")
+            attempt.log(f"evaluated member {mem['member']} (seed {mem['seed']}, {mem['hparams']})")
         results.append({**mem, "mae": mae, "final_return": last.get("episode_return", math.nan)})
     return results

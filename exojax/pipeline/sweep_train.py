@@ -1,4 +1,4 @@
-"""`exojax sweep`'s training: every member in one vmapped program (`session.Session`, stacked).
+"""`exojax sweep`'s training: every member in one vmapped program (`training_attempt.TrainingAttempt`, stacked).
 
 Member k is a run folder `DIR/members/<k>/` (config.toml with its seed and grid values,
 metrics.csv written chunk by chunk, tensorboard/ and val_curve.png where configured); the
@@ -15,7 +15,7 @@ from typing import Any
 from exojax import __version__
 from exojax.experiment import make_env, save_resolved
 from exojax.pipeline import runs
-from exojax.pipeline.session import STDERR, Member, RunLog, Session
+from exojax.pipeline.training_attempt import STDERR, Member, RunLog, TrainingAttempt
 from exojax.pipeline.sweep_folder import SweepSpec
 from exojax.pipeline.sweep_grid import members_of
 
@@ -46,8 +46,8 @@ def member_folders(out: Path, spec: SweepSpec, members: list[dict[str, Any]], en
 
 
 def train_sweep(out: Path, spec: SweepSpec, *, resume: bool, require_checkpoint: bool, stop_after: int | None,
-                progress: str | None, argv: list[str] | None = None) -> tuple[Session, Any, bool]:
-    """Train (or continue) every member of the sweep in `out`; (session, final stacked state, complete)."""
+                progress: str | None, argv: list[str] | None = None) -> tuple[TrainingAttempt, Any, bool]:
+    """Train (or continue) every member of the sweep in `out`; (the attempt, final stacked state, complete)."""
     import jax
 
     log = RunLog(out / runs.SWEEP_LOG, STDERR)
@@ -58,12 +58,12 @@ def train_sweep(out: Path, spec: SweepSpec, *, resume: bool, require_checkpoint:
     folders = member_folders(out, spec, members, env)
     info = runs.read_run_json(out)
     info.update(spec.settings(), members=members)
-    session = Session(out, spec.cfg, folders, env, stacked=True, log=log, command="sweep", info=info)
+    attempt = TrainingAttempt(out, spec.cfg, folders, env, stacked=True, log=log, command="sweep", info=info)
     header = (f"exojax {__version__} sweep: {len(members)} members ({len(spec.seeds)} seeds x "
               f"{len(members) // len(spec.seeds)} grid points) of {spec.cfg.name} in one program, "
               f"{jax.device_count()} XLA device(s); folder {out}")
-    state = session.start(resume=resume, require_checkpoint=require_checkpoint, argv=argv, header=header,
+    state = attempt.start(resume=resume, require_checkpoint=require_checkpoint, argv=argv, header=header,
                           restart_hint=f"run the same `exojax sweep` command again with --out {out} to start it "
                                        "over there")
-    state, complete = session.train(state, stop_after=stop_after, progress=progress)
-    return session, state, complete
+    state, complete = attempt.train(state, stop_after=stop_after, progress=progress)
+    return attempt, state, complete

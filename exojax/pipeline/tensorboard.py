@@ -3,11 +3,12 @@
 metrics.csv stays the record; the event files mirror it. Each row becomes one scalar per
 numeric column (tag = the column name, so any column a row has, validation columns
 included, is written without a list kept here) at global step = the row's `env_steps`;
-empty and NaN cells (`compile_s` after a session's first row, the MAE of a chunk in which no
-episode finished) are left out. A resumed session first drops the rows after the restored
-checkpoint from metrics.csv (`session.Session`), so the event files are rewritten from
-the rows kept and then appended to: every step appears once, and the first event of the new
-file purges the old steps in a TensorBoard that is already watching the folder.
+empty and NaN cells (`compile_s` after a training attempt's first row, the MAE of a chunk in
+which no episode finished) are left out. A resumed run first drops the rows after the
+restored checkpoint from metrics.csv (`training_attempt.TrainingAttempt`), so the event files
+are rewritten from the rows kept and then appended to: every step appears once, and the
+first event of the new file purges the old steps in a TensorBoard that is already watching
+the folder.
 
 tensorboardX is an optional dependency (`pip install 'exojax[tensorboard]'`): `require`
 stops a run that asks for it without it before any folder is made or anything compiles.
@@ -60,7 +61,7 @@ def scalars(row: Mapping[str, Any]) -> dict[str, float]:
 class MetricsBoard:
     """The event files of one run folder: `write(row)` per metrics row, `close()` at the end.
 
-    `rows`: the rows metrics.csv already holds (a resumed session's); older event files are
+    `rows`: the rows metrics.csv already holds (a resumed run's); older event files are
     replaced by them, so no step is written twice.
     """
 

@@ -39,7 +39,7 @@ def run(args: argparse.Namespace) -> int:
     from exojax.pipeline import runs
     from exojax.pipeline import tensorboard as tb
     from exojax.pipeline.process_setup import check_devices, enable_compile_cache, sigterm_as_interrupt
-    from exojax.pipeline.run_folder_train import run_session
+    from exojax.pipeline.run_folder_train import train_run_folder
 
     if args.stop_after is not None and args.stop_after < 1:
         raise ConfigError(f"--stop-after {args.stop_after}: must be >= 1")
@@ -72,8 +72,8 @@ def run(args: argparse.Namespace) -> int:
     argv = sys.argv[1:]
     with runs.RunLock(run_dir), sigterm_as_interrupt():
         try:
-            result = run_session(run_dir, cfg, resume=resume, require_checkpoint=require, stop_after=args.stop_after,
-                                 progress=args.progress, argv=argv)
+            result = train_run_folder(run_dir, cfg, resume=resume, require_checkpoint=require,
+                                      stop_after=args.stop_after, progress=args.progress, argv=argv)
         except KeyboardInterrupt:
             return 130
     print(f"run folder: {result.run_dir}  ({result.env_steps:,d}/{result.total_env_steps:,d} env steps, "

@@ -1,17 +1,18 @@
-"""One training session in a folder, for `exojax train` (one run) and `exojax sweep` (its members at once).
+"""One training attempt in a folder, for `exojax train` (one run) and `exojax sweep` (its members at once).
 
-A `Session` trains the members of a folder: a single run (`stacked = False`: the state of
+A `TrainingAttempt` is one process's training of the members of a folder: a single run (`stacked = False`: the state of
 `ddpg.init`, the folder is the run folder) or the members of a sweep (`stacked = True`: the
 state of `ddpg.init_sweep`, leaves (devices, members, ...), one compiled program; the folder
 holds `checkpoints/` of the whole stacked state and `members/<k>/`). The chunks run in the
-agents' host loop (`ddpg.run_chunks`); between chunks the session writes each member's
+agents' host loop (`ddpg.run_chunks`); between chunks the attempt writes each member's
 metrics.csv row (and TensorBoard events, validation fields and val_curve.png), the progress
 line and, every `train.checkpoint_every` chunks, one orbax checkpoint of the folder. A resumed
-session restores the whole state from the newest intact checkpoint, drops the metrics rows
+attempt restores the whole state from the newest intact checkpoint, drops the metrics rows
 written after it and continues with the same chunking: bitwise the state and rows of an
 uninterrupted run (timing columns apart). Ctrl-C (and SIGTERM, through the CLI) records
-run.json status "interrupted" and says how to resume; `stop_after` ends a session early
-("stopped"). The caller exports and records "complete" (`finish`).
+run.json status "interrupted" and says how to resume; `stop_after` ends an attempt early
+("stopped"). The caller exports and records "complete" (`finish`). Each attempt is one entry
+of run.json's `attempts` list (started, argv, resumed, ended, status, timings).
 """
 
 from __future__ import annotations
@@ -90,8 +91,8 @@ class Progress:
 
 
 @dataclasses.dataclass(frozen=True)
-class SessionResult:
-    """What a session did."""
+class AttemptResult:
+    """What a training attempt did."""
 
     run_dir: Path
     complete: bool
@@ -105,7 +106,7 @@ class SessionResult:
 
 @dataclasses.dataclass(frozen=True)
 class Member:
-    """One run folder a session trains (a single run, or one sweep member): its rows grow as it trains."""
+    """One run folder an attempt trains (a single run, or one sweep member): its rows grow as it trains."""
 
     dir: Path
     cfg: ExperimentConfig
@@ -138,13 +139,13 @@ def member_tree(tree: Any, i: int, stacked: bool) -> Any:
     return jax.tree.map(lambda x: x[:, i], tree) if stacked else tree
 
 
-class Session:
+class TrainingAttempt:
     """Trains `members` in `root` (one run folder, or a sweep folder); see the module docstring."""
 
     def __init__(self, root: Path, cfg: ExperimentConfig, members: list[Member], env: Any, *, stacked: bool,
                  log: RunLog, command: str, info: dict[str, Any]) -> None:
         """cfg: the shared config (a sweep's base config); command: "train" or "sweep", for the resume hints;
-        info: run.json as read (plus the caller's fields), rewritten as the session goes."""
+        info: run.json as read (plus the caller's fields), rewritten as the attempt goes."""
         self.root, self.cfg, self.members, self.env = root, cfg, members, env
         self.stacked, self.log, self.command, self.info = stacked, log, command, info
         self.ckdir = root / runs.CHECKPOINTS
@@ -157,7 +158,7 @@ class Session:
     # -- start: run.json, init, restore ------------------------------------------------------------
     def start(self, *, resume: bool, require_checkpoint: bool, argv: list[str] | None, header: str,
               restart_hint: str) -> Any:
-        """Record the session in run.json, make the initial state and restore the newest checkpoint (resume)."""
+        """Record the attempt in run.json, make the initial state and restore the newest checkpoint (resume)."""
         import jax
 
         from exojax.agents import ddpg
@@ -173,7 +174,7 @@ class Session:
                           "platform": jax.devices()[0].platform, "status": "running",
                           "host": {"cpus": os.cpu_count(), "machine": platform.machine()}})
         self.info.setdefault("created", time.strftime("%Y-%m-%d %H:%M:%S"))
-        self.info.setdefault("sessions", []).append({"started": time.strftime("%Y-%m-%d %H:%M:%S"),
+        self.info.setdefault(runs.ATTEMPTS, []).append({"started": time.strftime("%Y-%m-%d %H:%M:%S"),
                                                      "argv": argv or sys.argv[1:], "resumed": self.resumed})
         runs.write_run_json(self.root, self.info)
         self.total_iters, self.n = plan(self.cfg)
@@ -294,7 +295,7 @@ class Session:
         if loop.chunks_run:
             rate = steps / loop.train_s if loop.train_s > 0 else math.nan
             every = " (all members)" if self.stacked else ""
-            self.log(f"session: {loop.chunks_run} chunks, {steps:,d} env steps{every} in {loop.train_s:.1f} s "
+            self.log(f"this attempt: {loop.chunks_run} chunks, {steps:,d} env steps{every} in {loop.train_s:.1f} s "
                      f"({rate:,.0f} env steps/s) + compile {self.init_s + self.compile_s:.1f} s")
         self.done_iters = loop.done_iters
         complete = loop.done_iters >= self.total_iters
@@ -353,14 +354,14 @@ class Session:
         for board in boards:
             board.close()
 
-    def finish(self, status: str, chunks_run: int | None = None, train_s: float | None = None) -> SessionResult:
+    def finish(self, status: str, chunks_run: int | None = None, train_s: float | None = None) -> AttemptResult:
         """Record `status` (running / stopped / interrupted / complete) and this process's timings in run.json."""
         chunks_run = self.chunks_run if chunks_run is None else chunks_run
         train_s = self.train_s if train_s is None else train_s
         self.info["status"] = status
-        self.info["sessions"][-1].update({"ended": time.strftime("%Y-%m-%d %H:%M:%S"), "status": status,
+        self.info[runs.ATTEMPTS][-1].update({"ended": time.strftime("%Y-%m-%d %H:%M:%S"), "status": status,
                                           "init_compile_s": round(self.init_s, 3),
                                           "chunk_compile_s": round(self.compile_s, 3), "train_s": round(train_s, 3)})
         runs.write_run_json(self.root, self.info)
-        return SessionResult(self.root, status == "complete", self.done_iters * self.cfg.agent.num_envs,
+        return AttemptResult(self.root, status == "complete", self.done_iters * self.cfg.agent.num_envs,
                              self.total_steps, chunks_run, self.compile_s, train_s, self.init_s)
