@@ -9,6 +9,7 @@ Build from TOML with `exojax.config.from_dict(Config, table)`.
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Literal
 
 
@@ -88,6 +89,19 @@ class Config:
     # p <- p - lr (adam_step + weight_decay p). 0 = plain Adam. Pulls unused weights toward zero, a
     # mild regulariser against critic over-fitting to the replay data.
     weight_decay: float = 0.0
+    # Critic: "mse" regresses a scalar Q to the TD target (the paper's); "c51" learns the return's
+    # distribution as probabilities on `num_atoms` fixed atoms evenly spaced over [v_min, v_max]
+    # (Bellemare et al. 2017, as in FastTD3), trained by cross-entropy to the projected target
+    # distribution, Q being its expected value (FastTD3's default critic). The cross-entropy's scale
+    # does not grow with the return's, unlike the squared TD error. Targets outside the support
+    # land on its end atoms, so the range must cover the returns the reward can reach. Defaults are
+    # FastTD3's: 101 atoms on [-250, 250]. The exo's reward is <= 0 and q_mean falls to about -31
+    # in a default run (docs/results/default), so a range like [-100, 0] spends the atoms better.
+    # num_atoms, v_min and v_max shape the compiled program (not sweepable); "mse" ignores them.
+    critic_type: Literal["mse", "c51"] = "mse"
+    num_atoms: int = 101
+    v_min: float = -250.0
+    v_max: float = 250.0
 
     def __post_init__(self) -> None:
         for name in ("actor_hidden", "critic_hidden"):
@@ -125,6 +139,12 @@ class Config:
         for name in ("schedule_env_steps", "weight_decay"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+        if self.critic_type not in CRITIC_TYPES:
+            raise ValueError(f"critic_type must be one of {', '.join(CRITIC_TYPES)}, got {self.critic_type!r}")
+        if self.num_atoms < 2:
+            raise ValueError(f"num_atoms must be >= 2, got {self.num_atoms}")
+        if not (math.isfinite(self.v_min) and math.isfinite(self.v_max) and self.v_min < self.v_max):
+            raise ValueError(f"v_min must be below v_max (both finite), got v_min = {self.v_min}, v_max = {self.v_max}")
         if self.buffer_size < self.num_envs:
             raise ValueError(f"buffer_size ({self.buffer_size}) must be >= num_envs ({self.num_envs})")
 
@@ -142,6 +162,11 @@ class Config:
                              "an experiment sets it from train.num_env_steps)")
 
     @property
+    def distributional(self) -> bool:
+        """True with the C51 critic (`critic_type = "c51"`)."""
+        return self.critic_type == "c51"
+
+    @property
     def utd(self) -> float:
         """Update-to-data ratio: gradient updates per env step."""
         return self.updates_per_iteration / self.num_envs
@@ -152,6 +177,7 @@ class Config:
 
 
 SCHEDULES: tuple[str, ...] = ("constant", "linear", "cosine")
+CRITIC_TYPES: tuple[str, ...] = ("mse", "c51")
 
 # Scalars carried as arrays in the train state, vmappable in a sweep.
 SWEEPABLE: tuple[str, ...] = (

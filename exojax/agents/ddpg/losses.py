@@ -30,16 +30,22 @@ def optimizer(weight_decay: float = 0.0) -> optax.GradientTransformation:
     return optax.chain(ADAM, optax.add_decayed_weights(weight_decay))
 
 
+def target_action(target_actor_params: Any, next_obs: jax.Array, key: jax.Array, hp: dict[str, jax.Array], *,
+                  actor: networks.Actor) -> jax.Array:
+    """a' = mu'(s') plus TD3's smoothing noise (Gaussian, sigma target_noise, clipped), clipped to [-1, 1]."""
+    next_action = actor.apply(target_actor_params, next_obs)
+    noise = jnp.clip(hp["target_noise"] * jax.random.normal(key, next_action.shape),
+                     -hp["target_noise_clip"], hp["target_noise_clip"])
+    return jnp.clip(next_action + noise, -1.0, 1.0)
+
+
 def critic_loss(critic_params: Any, target_actor_params: Any, target_critic_params: Any, batch: dict[str, jax.Array],
                 key: jax.Array, hp: dict[str, jax.Array], *, actor: networks.Actor, critic: networks.Critic,
                 stats: RunningStats | None, obs_clip: float) -> tuple[jax.Array, dict[str, jax.Array]]:
     """Mean squared TD error summed over critics; aux: q mean."""
     obs = normalize(stats, batch["obs"], obs_clip)
     next_obs = normalize(stats, batch["next_obs"], obs_clip)
-    next_action = actor.apply(target_actor_params, next_obs)
-    noise = jnp.clip(hp["target_noise"] * jax.random.normal(key, next_action.shape),
-                     -hp["target_noise_clip"], hp["target_noise_clip"])
-    next_action = jnp.clip(next_action + noise, -1.0, 1.0)
+    next_action = target_action(target_actor_params, next_obs, key, hp, actor=actor)
     q_next = jnp.min(networks.apply_critics(critic, target_critic_params, next_obs, next_action), axis=0)
     discount = batch["discount"] if "discount" in batch else hp["gamma"]
     target = batch["reward"] + discount * (1.0 - batch["terminated"]) * q_next

@@ -1,7 +1,8 @@
 """Actor and critic MLPs (flax linen) and the network description saved beside params.
 
 Actor: obs -> hidden ReLU layers -> Dense(action_size) -> tanh, so actions lie in [-1, 1].
-Critic: concat(obs, action) -> hidden ReLU layers -> Dense(1) (linear Q). Twin critics
+Critic: concat(obs, action) -> hidden ReLU layers -> Dense(1) (linear Q), or Dense(num_atoms)
+logits of the return's distribution for the C51 critic (`distributional`). Twin critics
 (TD3) are the same module with parameters stacked on a leading axis of length 2, applied
 with `jax.vmap`, so one code path serves 1 or 2 critics. Final layers start at
 U(-3e-3, 3e-3) (Lillicrap et al. 2016) so initial actions and Q values are near zero.
@@ -52,14 +53,18 @@ class Actor(nn.Module):
 
 
 class Critic(nn.Module):
-    """Q(obs, action), a scalar per row."""
+    """Q(obs, action), a scalar per row; with `atoms` > 0 the logits over that many return atoms
+    per row (the C51 critic, `exojax.agents.ddpg.distributional`), shape (..., atoms)."""
 
     hidden: Sequence[int]
     layer_norm: bool = False
+    atoms: int = 0  # 0: scalar Q
 
     @nn.compact
     def __call__(self, obs: jax.Array, action: jax.Array) -> jax.Array:
         x = _trunk(jnp.concatenate([obs, action], axis=-1), self.hidden, self.layer_norm)
+        if self.atoms:  # near-zero logits at the start: a near-uniform distribution over the atoms
+            return nn.Dense(self.atoms, kernel_init=_small_uniform(), name="out")(x)
         return nn.Dense(1, kernel_init=_small_uniform(), name="out")(x)[..., 0]
 
 
@@ -82,13 +87,17 @@ def init_critics(critic: Critic, key: jax.Array, n: int, obs_size: int, action_s
 
 
 def apply_critics(critic: Critic, params: Any, obs: jax.Array, action: jax.Array) -> jax.Array:
-    """Q values of every stacked critic: shape (n_critics, batch)."""
+    """Q values of every stacked critic: shape (n_critics, batch), or (n_critics, batch, atoms) logits."""
     return jax.vmap(critic.apply, in_axes=(0, None, None))(params, obs, action)
 
 
 def network_spec(obs_size: int, action_size: int, actor_hidden: Sequence[int], critic_hidden: Sequence[int],
-                 n_critics: int, layer_norm: bool = False) -> dict[str, Any]:
-    """JSON-able description of both networks (saved next to params and in exports)."""
+                 n_critics: int, layer_norm: bool = False, support: tuple[int, float, float] | None = None
+                 ) -> dict[str, Any]:
+    """JSON-able description of both networks (saved next to params and in exports).
+
+    support: (num_atoms, v_min, v_max) of a C51 critic, whose output is that many logits.
+    """
     spec = {
         "obs_size": int(obs_size),
         "action_size": int(action_size),
@@ -100,4 +109,8 @@ def network_spec(obs_size: int, action_size: int, actor_hidden: Sequence[int], c
     if layer_norm:  # only when on, so the spec of a plain MLP stays as it was
         for net in ("actor", "critic"):
             spec[net] |= {"layer_norm": True, "layer_norm_epsilon": LN_EPSILON}
+    if support is not None:  # likewise
+        atoms, v_min, v_max = support
+        spec["critic"] |= {"output": "c51 logits", "num_atoms": int(atoms), "v_min": float(v_min),
+                           "v_max": float(v_max)}
     return spec

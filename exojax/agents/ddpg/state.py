@@ -105,8 +105,9 @@ def prepare_env(env: Any) -> Any:
 def modules(config: Config, action_size: int) -> tuple[networks.Actor, networks.Critic]:
     """The flax actor and critic modules of `config`."""
     ln = config.layer_norm
+    atoms = config.num_atoms if config.distributional else 0
     return (networks.Actor(tuple(config.actor_hidden), action_size, layer_norm=ln),
-            networks.Critic(tuple(config.critic_hidden), layer_norm=ln))
+            networks.Critic(tuple(config.critic_hidden), layer_norm=ln, atoms=atoms))
 
 
 def n_critics(config: Config) -> int:

@@ -13,6 +13,7 @@ host loop of `exojax.agents.ddpg.loop.run_chunks`.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import sys
 from pathlib import Path
@@ -23,7 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from exojax.agents.ddpg import buffer as buffer_lib
-from exojax.agents.ddpg import losses, networks, noise, nstep, schedules
+from exojax.agents.ddpg import distributional, losses, networks, noise, nstep, schedules
 from exojax.agents.ddpg import normalizer as norm_lib
 from exojax.agents.ddpg.config import Config
 from exojax.agents.ddpg.loop import default_chunk_iterations, run_chunks, timing
@@ -43,6 +44,12 @@ def make_iteration(env: Any, config: Config, lay: Layout, trace_counter: list[in
     always_update = config.warmup_steps <= config.num_envs and n_step == 1
     opt = losses.optimizer(config.weight_decay)
     lr_factor = schedules.lr_factor(config)  # None: constant, the lr is exactly hp's
+    if config.distributional:
+        z = distributional.support(config.num_atoms, config.v_min, config.v_max)
+        critic_loss = functools.partial(distributional.critic_loss, z=z)
+        actor_loss = functools.partial(distributional.actor_loss, z=z)
+    else:
+        critic_loss, actor_loss = losses.critic_loss, losses.actor_loss
     noise_factor = schedules.noise_factor(config)
 
     def lr(hp: dict[str, jax.Array], name: str, n_upd: jax.Array) -> jax.Array:
@@ -52,7 +59,7 @@ def make_iteration(env: Any, config: Config, lay: Layout, trace_counter: list[in
                     k_tn: jax.Array, hp: dict[str, jax.Array]) -> tuple[tuple, dict[str, jax.Array]]:
         params, aopt, copt, n_upd = carry
         batch = buffer_lib.sample(buf, jax.random.fold_in(k_buf, g), lay.batch_per_device)
-        (closs, aux), cgrads = jax.value_and_grad(losses.critic_loss, has_aux=True)(
+        (closs, aux), cgrads = jax.value_and_grad(critic_loss, has_aux=True)(
             params.critic, params.target_actor, params.target_critic, batch, jax.random.fold_in(k_tn, g), hp,
             actor=actor, critic=critic, stats=stats, obs_clip=clip)
         critic_p, copt = losses.adam_step(params.critic, copt, losses.pmean(cgrads, AXIS), lr(hp, "critic_lr", n_upd),
@@ -60,7 +67,7 @@ def make_iteration(env: Any, config: Config, lay: Layout, trace_counter: list[in
 
         def actor_and_targets(args: tuple) -> tuple[tuple, jax.Array, jax.Array]:
             actor_p, aopt_, t_actor, t_critic = args
-            aloss, agrads = jax.value_and_grad(losses.actor_loss)(actor_p, critic_p, batch, actor=actor,
+            aloss, agrads = jax.value_and_grad(actor_loss)(actor_p, critic_p, batch, actor=actor,
                                                                   critic=critic, stats=stats, obs_clip=clip)
             actor_p, aopt_ = losses.adam_step(actor_p, aopt_, losses.pmean(agrads, AXIS), lr(hp, "actor_lr", n_upd),
                                               opt)
@@ -309,8 +316,9 @@ def train(env: Any, config: Config, *, seed: int, num_env_steps: int,
                       save_buffer=save_buffer)
     state = loop.state
     obs_size, action_size = env_sizes(env)
+    support = (config.num_atoms, config.v_min, config.v_max) if config.distributional else None
     spec = networks.network_spec(obs_size, action_size, config.actor_hidden, config.critic_hidden,
-                                 2 if config.twin_critics else 1, layer_norm=config.layer_norm)
+                                 2 if config.twin_critics else 1, layer_norm=config.layer_norm, support=support)
     return TrainResult(params=unreplicate(state.params), config=config, metrics=history, state=state, network=spec)
 
 
