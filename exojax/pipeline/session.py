@@ -34,6 +34,15 @@ from exojax.pipeline import tensorboard as tb
 from exojax.pipeline.validation import VAL_CURVE
 
 
+def agent_config_matches(saved: dict[str, Any], agent: Any) -> bool:
+    """Whether a checkpoint's saved agent config (`to_dict` of it) is `agent`.
+
+    Keys the saved one lacks (agent fields added after it was written) count as their
+    defaults: an option off by default is bitwise the run without it, so the run continues.
+    """
+    return {**to_dict(type(agent)()), **saved} == to_dict(agent)
+
+
 class _CurrentStderr:
     """Writes to whatever `sys.stderr` is when written to: a default argument bound to
     `sys.stderr` at import keeps a stream that a caller (a test's capture, a notebook) may
@@ -203,7 +212,7 @@ class Session:
 
         state, meta = ddpg.restore(self.ckdir, state, warn=self.log)
         step = int(meta.get("step", ddpg.latest_step(self.ckdir)))
-        if meta.get("config") is not None and meta["config"] != to_dict(self.cfg.agent):
+        if meta.get("config") is not None and not agent_config_matches(meta["config"], self.cfg.agent):
             raise ConfigError(f"checkpoint {self.ckdir / str(step)} was written with another agent config than "
                               f"{self.root / (runs.SWEEP_CONFIG if self.stacked else runs.CONFIG)}")
         for moved in set_aside(self.ckdir, step):  # else they would count as the newest, and collide with new saves
