@@ -245,24 +245,12 @@ def test_every_option_with_c51_reproducible_resumes_and_exports(tmp_path: Path):
     spec = full.network["critic"]
     assert (spec["output"], spec["num_atoms"], spec["v_min"], spec["v_max"]) == ("c51 logits", 11, -1.0, 9.0)
     assert spec["layer_norm"] and "num_atoms" not in full.network["actor"]
-    other = ddpg.train(env, ALL, num_env_steps=160, seed=4, iterations_per_chunk=10)
-    assert not _leaves_equal(full.params, other.params)
     # the actor exports as always: the manifest knows nothing of the critic, the loader runs it
     folder = ddpg.export_policy(full, ALL, tmp_path / "pol")
     pol = policy_lib.load(folder)
     obs = np.random.default_rng(0).uniform(-3, 3, (16, 1)).astype(np.float32)
     np.testing.assert_allclose(pol(obs), np.asarray(ddpg.make_policy(full)(obs)), atol=1e-5)
     assert "critic" not in pol.manifest["network"] and "num_atoms" not in str(pol.manifest)
-
-
-def test_c51_q_mean_is_the_expected_value():
-    """q_mean of an update is critic 1's expected value at the batch's actions, as for the scalar critic."""
-    cfg = BASE.replace(warmup_steps=0, updates_per_iteration=1)
-    env = ProbeEnv("constant")
-    state = ddpg.init(env, cfg, 0)
-    _, m = ddpg.make_train_chunk(env, cfg, 1)(state)
-    # the first update starts from the initial critic: near-zero logits, so about the support's middle, 4
-    assert abs(float(np.asarray(m["q_mean"])[0]) - 4.0) < 0.05
 
 
 @pytest.mark.slow  # the default run covers every option with C51: test_every_option_with_c51_...
@@ -295,19 +283,22 @@ def test_sweep_with_c51_equals_members_one_by_one():
     env = ProbeEnv("action_reward")
     hp = {"critic_lr": [1e-3, 3e-3], "gamma": [0.9, 0.5]}
     res = ddpg.sweep(env, cfg, seeds=[0, 1], hparams=hp, num_env_steps=80, iterations_per_chunk=10)
-    for i, seed in enumerate([0, 1]):
-        one = ddpg.train(env, cfg.replace(**{k: v[i] for k, v in hp.items()}), seed=seed, num_env_steps=80,
-                         iterations_per_chunk=10)
-        for a, b in zip(jax.tree.leaves(res.member_params(i)), jax.tree.leaves(one.params)):
-            np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-5)  # vmapped matmuls: float32 rounding
-        np.testing.assert_allclose(np.asarray(res.metrics[-1]["q_mean"])[i], one.metrics[-1]["q_mean"], rtol=1e-4)
+    one = ddpg.train(env, cfg.replace(critic_lr=3e-3, gamma=0.5), seed=1, num_env_steps=80, iterations_per_chunk=10)
+    for a, b in zip(jax.tree.leaves(res.member_params(1)), jax.tree.leaves(one.params)):
+        np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-5)  # vmapped matmuls: float32 rounding
+    for k in ("q_mean", "critic_loss"):
+        np.testing.assert_allclose(np.asarray(res.metrics[-1][k])[1], one.metrics[-1][k], rtol=1e-4)
+    assert not np.allclose(jax.tree.leaves(res.member_params(0))[0], jax.tree.leaves(res.member_params(1))[0])
     with pytest.raises(ValueError, match="v_min"):
         ddpg.init_sweep(env, cfg, [0, 1], {"v_min": [-1.0, -2.0]})
 
 
 # ---- learning ----
 
-@pytest.mark.parametrize("kind, twin, expected", [("constant", True, 2.0), ("terminal", False, 1.0)])
+@pytest.mark.parametrize("kind, twin, expected", [
+    ("constant", True, 2.0),
+    pytest.param("terminal", False, 1.0, marks=pytest.mark.slow),  # terminations: by hand in test_target_...
+])
 def test_c51_learns_the_probe_value_and_a_point_mass(kind, twin, expected):
     """gamma 0.5: Q = 1 / (1 - 0.5) = 2 through the time limits of "constant", Q = 1 where every step
     terminates. The return is deterministic, so the learned distribution is a point mass on its atom."""

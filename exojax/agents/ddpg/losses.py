@@ -4,7 +4,8 @@ Critic: regress Q(s, a) to y = r + gamma (1 - terminated) min_i Q'_i(s', a'), wi
 a' = mu'(s') (+ clipped Gaussian smoothing noise for TD3). Truncated transitions bootstrap
 (their s' is the finished episode's final observation), terminated ones do not. n-step
 transitions carry their own `discount` gamma^k (r is then the discounted k-step sum).
-Actor: deterministic policy gradient, maximise Q_1(s, mu(s)).
+Actor: deterministic policy gradient, maximise Q_1(s, mu(s)). (The C51 critic's losses, the
+same targets as distributions: `exojax.agents.ddpg.distributional`.)
 Gradients are averaged over devices with pmean, so parameters stay identical everywhere.
 """
 
