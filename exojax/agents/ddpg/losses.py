@@ -4,7 +4,8 @@ Critic: regress Q(s, a) to y = r + gamma (1 - terminated) min_i Q'_i(s', a'), wi
 a' = mu'(s') (+ clipped Gaussian smoothing noise for TD3). Truncated transitions bootstrap
 (their s' is the finished episode's final observation), terminated ones do not. n-step
 transitions carry their own `discount` gamma^k (r is then the discounted k-step sum).
-Actor: deterministic policy gradient, maximise Q_1(s, mu(s)).
+Actor: deterministic policy gradient, maximise Q_1(s, mu(s)). (The C51 critic's losses, the
+same targets as distributions: `exojax.agents.ddpg.distributional`.)
 Gradients are averaged over devices with pmean, so parameters stay identical everywhere.
 """
 
@@ -30,16 +31,22 @@ def optimizer(weight_decay: float = 0.0) -> optax.GradientTransformation:
     return optax.chain(ADAM, optax.add_decayed_weights(weight_decay))
 
 
+def target_action(target_actor_params: Any, next_obs: jax.Array, key: jax.Array, hp: dict[str, jax.Array], *,
+                  actor: networks.Actor) -> jax.Array:
+    """a' = mu'(s') plus TD3's smoothing noise (Gaussian, sigma target_noise, clipped), clipped to [-1, 1]."""
+    next_action = actor.apply(target_actor_params, next_obs)
+    noise = jnp.clip(hp["target_noise"] * jax.random.normal(key, next_action.shape),
+                     -hp["target_noise_clip"], hp["target_noise_clip"])
+    return jnp.clip(next_action + noise, -1.0, 1.0)
+
+
 def critic_loss(critic_params: Any, target_actor_params: Any, target_critic_params: Any, batch: dict[str, jax.Array],
                 key: jax.Array, hp: dict[str, jax.Array], *, actor: networks.Actor, critic: networks.Critic,
                 stats: RunningStats | None, obs_clip: float) -> tuple[jax.Array, dict[str, jax.Array]]:
     """Mean squared TD error summed over critics; aux: q mean."""
     obs = normalize(stats, batch["obs"], obs_clip)
     next_obs = normalize(stats, batch["next_obs"], obs_clip)
-    next_action = actor.apply(target_actor_params, next_obs)
-    noise = jnp.clip(hp["target_noise"] * jax.random.normal(key, next_action.shape),
-                     -hp["target_noise_clip"], hp["target_noise_clip"])
-    next_action = jnp.clip(next_action + noise, -1.0, 1.0)
+    next_action = target_action(target_actor_params, next_obs, key, hp, actor=actor)
     q_next = jnp.min(networks.apply_critics(critic, target_critic_params, next_obs, next_action), axis=0)
     discount = batch["discount"] if "discount" in batch else hp["gamma"]
     target = batch["reward"] + discount * (1.0 - batch["terminated"]) * q_next
