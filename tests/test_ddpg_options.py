@@ -1,4 +1,4 @@
-"""Learner options (n-step returns, LayerNorm, per-env sigma, schedules, AdamW): values, export,
+"""Learner options (n-step returns, LayerNorm, per-env sigma, schedules, AdamW, action smoothness): values, export,
 bitwise reproducibility and bitwise resume; each off by default."""
 
 from pathlib import Path
@@ -29,6 +29,7 @@ OPTIONS = {
     "schedules": dict(lr_schedule="cosine", lr_floor=0.2, noise_schedule="linear", noise_floor=0.1,
                       schedule_env_steps=STEPS),
     "weight_decay": dict(weight_decay=0.01),
+    "smoothness": dict(smooth_temporal=0.5, smooth_spatial=0.3, smooth_sigma=0.1),
 }
 ALL = BASE.replace(twin_critics=True, target_noise=0.2, policy_delay=2, exploration="ou", normalize_observations=True,
                    **{k: v for opts in OPTIONS.values() for k, v in opts.items()})
@@ -80,6 +81,7 @@ def test_defaults_add_nothing_to_the_state():
     state = ddpg.init(ProbeEnv("constant"), BASE, 0)
     assert state.explore_sigma is None and state.window is None and "discount" not in state.buffer.data
     assert set(state.params.actor["params"]) == {"hidden_0", "hidden_1", "out"}
+    assert not cfg.smoothing and not set(state.hparams) & {"smooth_temporal", "smooth_spatial"}
 
 
 # ---- n-step returns ----
@@ -245,6 +247,62 @@ def test_schedule_needs_a_length_and_experiment_fills_it():
 def test_bad_values_name_the_key(table, key):
     with pytest.raises(ConfigError, match=key):
         from_dict(ddpg.Config, table, source="x.toml", prefix="agent")
+
+
+# ---- action smoothness (CAPS) ----
+
+def test_smoothness_penalty_by_hand():
+    """actor_loss = -mean Q1(s, mu(s)) + lt mean |mu(s) - mu(s')|^2 + ls mean |mu(s) - mu(s + sigma e)|^2."""
+    cfg = BASE.replace(smooth_temporal=0.7, smooth_spatial=0.2)
+    actor, critic = modules(cfg, 2)
+    k1, k2, k3, k4, k5 = jax.random.split(jax.random.PRNGKey(0), 5)
+    obs, next_obs = jax.random.normal(k1, (8, 3)), jax.random.normal(k2, (8, 3))
+    ap = actor.init(k3, obs)
+    cp = jax.vmap(lambda k: critic.init(k, obs, jnp.zeros((8, 2))))(jax.random.split(k4, 2))
+    batch = {"obs": obs, "next_obs": next_obs}
+    kw = dict(actor=actor, critic=critic, stats=None, obs_clip=10.0)
+    hp = {"smooth_temporal": jnp.float32(0.7), "smooth_spatial": jnp.float32(0.2)}
+    plain = losses.actor_loss(ap, cp, batch, **kw)
+    got = losses.actor_loss(ap, cp, batch, smooth=(k5, hp, 0.1), **kw)
+    mu, mu_next = np.asarray(actor.apply(ap, obs)), np.asarray(actor.apply(ap, next_obs))
+    mu_near = np.asarray(actor.apply(ap, obs + 0.1 * jax.random.normal(k5, obs.shape)))
+    want = (float(plain) + 0.7 * np.mean(np.sum((mu - mu_next) ** 2, -1))
+            + 0.2 * np.mean(np.sum((mu - mu_near) ** 2, -1)))
+    np.testing.assert_allclose(float(got), want, rtol=1e-5)
+    assert float(got) > float(plain)
+    zero = {k: jnp.float32(0.0) for k in hp}
+    off = losses.actor_loss(ap, cp, batch, smooth=(k5, zero, 0.1), **kw)
+    np.testing.assert_allclose(float(off), float(plain), rtol=1e-6)
+
+
+def test_smoothness_steadies_the_actor():
+    """On the probe whose best action follows the observation (a* = 0.5 obs[0], obs independent from step
+    to step), the plain actor learns to follow it, and strong penalties hold it much flatter."""
+    env = ProbeEnv("action_reward")
+    cfg = BASE.replace(actor_lr=3e-3, critic_lr=3e-3)
+    obs = jnp.stack([jnp.linspace(-1.0, 1.0, 21), jnp.zeros(21)], axis=1)
+
+    def slope(c: ddpg.Config) -> float:
+        result = ddpg.train(env, c, num_env_steps=1600, seed=0, iterations_per_chunk=100)
+        actor, _ = modules(c, env.action_size)
+        mu = np.asarray(actor.apply(result.params.actor, obs))[:, 0]
+        return float(np.polyfit(np.asarray(obs[:, 0]), mu, 1)[0])
+
+    plain = slope(cfg)
+    assert 0.25 < plain < 0.75  # it learned a* = 0.5 obs[0]
+    assert abs(slope(cfg.replace(smooth_temporal=20.0, smooth_spatial=20.0, smooth_sigma=0.5))) < 0.5 * plain
+
+
+def test_smoothness_sweeps_only_when_switched_on():
+    from exojax.pipeline.sweep_grid import parse_grid
+
+    with pytest.raises(ConfigError, match="agent.smooth_temporal"):
+        parse_grid(["agent.smooth_temporal=0,0.1"], ddpg.Config())
+    on = ddpg.Config(smooth_temporal=1.0)
+    assert parse_grid(["agent.smooth_temporal=0,0.1"], on) == [("smooth_temporal", [0.0, 0.1])]
+    with pytest.raises(ValueError, match="smooth_spatial"):
+        ddpg.sweep(ProbeEnv("constant"), BASE, seeds=[0, 1], num_env_steps=16,
+                   hparams={"smooth_spatial": [0.0, 1.0]})
 
 
 # ---- reproducibility and resume, one option at a time and all together ----

@@ -184,7 +184,7 @@ class Session:
                      f"chunks of {self.n} iterations x {self.cfg.agent.num_envs} envs)")
         t0 = time.perf_counter()
         if self.stacked:
-            hp = {k: [getattr(m.cfg.agent, k) for m in self.members] for k in ddpg.SWEEPABLE}
+            hp = {k: [getattr(m.cfg.agent, k) for m in self.members] for k in self.cfg.agent.sweepable}
             state = ddpg.init_sweep(self.env, self.cfg.agent, [m.cfg.seed for m in self.members], hp)
         else:
             state = ddpg.init(self.env, self.cfg.agent, self.cfg.seed)

@@ -64,6 +64,9 @@ def parse_grid(items: Sequence[str], agent: Any) -> list[tuple[str, list[float]]
         if name in seen:
             raise ConfigError(f"--grid {key} is given twice")
         seen.add(name)
+        if name not in agent.sweepable:
+            raise ConfigError(f"--grid {key}: the smoothness terms are compiled only when the base config turns them "
+                              f"on; add --set agent.{name}=<value > 0> (any value: the grid replaces it)")
         try:
             values = [float(v) for v in raw.split(",") if v.strip()]
         except ValueError:

@@ -88,6 +88,15 @@ class Config:
     # p <- p - lr (adam_step + weight_decay p). 0 = plain Adam. Pulls unused weights toward zero, a
     # mild regulariser against critic over-fitting to the replay data.
     weight_decay: float = 0.0
+    # Action smoothness (CAPS, Mysore et al. 2021): the actor's loss adds
+    # smooth_temporal * |mu(s) - mu(s')|^2 (s' the transition's next observation, n steps ahead with
+    # n-step returns) and smooth_spatial * |mu(s) - mu(s + e)|^2, e ~ N(0, smooth_sigma^2) in
+    # normalised observation units. A tracking policy that stands on a stiff driver turns every
+    # jitter of its output into tracking error; the penalty keeps its output still where acting does
+    # not pay. 0 = off. Both are sweepable once the base config turns them on (> 0).
+    smooth_temporal: float = 0.0
+    smooth_spatial: float = 0.0
+    smooth_sigma: float = 0.05
 
     def __post_init__(self) -> None:
         for name in ("actor_hidden", "critic_hidden"):
@@ -122,7 +131,7 @@ class Config:
             v = getattr(self, name)
             if not 0.0 <= v <= 1.0:
                 raise ValueError(f"{name} must be in [0, 1], got {v}")
-        for name in ("schedule_env_steps", "weight_decay"):
+        for name in ("schedule_env_steps", "weight_decay", "smooth_temporal", "smooth_spatial", "smooth_sigma"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
         if self.buffer_size < self.num_envs:
@@ -142,6 +151,17 @@ class Config:
                              "an experiment sets it from train.num_env_steps)")
 
     @property
+    def smoothing(self) -> bool:
+        """True when the actor's loss carries the smoothness terms (smooth_temporal or smooth_spatial > 0)."""
+        return self.smooth_temporal > 0.0 or self.smooth_spatial > 0.0
+
+    @property
+    def sweepable(self) -> tuple[str, ...]:
+        """The scalars this config carries in its train state: SWEEPABLE, less the smoothness
+        weights when smoothing is off (so runs without it keep their state and program)."""
+        return SWEEPABLE if self.smoothing else tuple(k for k in SWEEPABLE if k not in SMOOTHNESS)
+
+    @property
     def utd(self) -> float:
         """Update-to-data ratio: gradient updates per env step."""
         return self.updates_per_iteration / self.num_envs
@@ -156,4 +176,6 @@ SCHEDULES: tuple[str, ...] = ("constant", "linear", "cosine")
 # Scalars carried as arrays in the train state, vmappable in a sweep.
 SWEEPABLE: tuple[str, ...] = (
     "actor_lr", "critic_lr", "gamma", "tau", "noise_sigma", "target_noise", "target_noise_clip",
+    "smooth_temporal", "smooth_spatial",
 )
+SMOOTHNESS: tuple[str, ...] = ("smooth_temporal", "smooth_spatial")

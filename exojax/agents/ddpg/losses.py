@@ -4,7 +4,8 @@ Critic: regress Q(s, a) to y = r + gamma (1 - terminated) min_i Q'_i(s', a'), wi
 a' = mu'(s') (+ clipped Gaussian smoothing noise for TD3). Truncated transitions bootstrap
 (their s' is the finished episode's final observation), terminated ones do not. n-step
 transitions carry their own `discount` gamma^k (r is then the discounted k-step sum).
-Actor: deterministic policy gradient, maximise Q_1(s, mu(s)).
+Actor: deterministic policy gradient, maximise Q_1(s, mu(s)); optionally (CAPS) minus penalties on
+how much mu moves between consecutive observations and between nearby ones.
 Gradients are averaged over devices with pmean, so parameters stay identical everywhere.
 """
 
@@ -50,11 +51,19 @@ def critic_loss(critic_params: Any, target_actor_params: Any, target_critic_para
 
 
 def actor_loss(actor_params: Any, critic_params: Any, batch: dict[str, jax.Array], *, actor: networks.Actor,
-               critic: networks.Critic, stats: RunningStats | None, obs_clip: float) -> jax.Array:
-    """-mean Q_1(s, mu(s))."""
+               critic: networks.Critic, stats: RunningStats | None, obs_clip: float,
+               smooth: tuple[jax.Array, dict[str, jax.Array], float] | None = None) -> jax.Array:
+    """-mean Q_1(s, mu(s)), plus the smoothness penalties when `smooth` = (key, hp, sigma) is given."""
     obs = normalize(stats, batch["obs"], obs_clip)
-    q = critic.apply(jax.tree.map(lambda p: p[0], critic_params), obs, actor.apply(actor_params, obs))
-    return -jnp.mean(q)
+    mu = actor.apply(actor_params, obs)
+    loss = -jnp.mean(critic.apply(jax.tree.map(lambda p: p[0], critic_params), obs, mu))
+    if smooth is not None:
+        key, hp, sigma = smooth
+        mu_next = actor.apply(actor_params, normalize(stats, batch["next_obs"], obs_clip))
+        mu_near = actor.apply(actor_params, obs + sigma * jax.random.normal(key, obs.shape, obs.dtype))
+        loss = loss + hp["smooth_temporal"] * jnp.mean(jnp.sum(jnp.square(mu - mu_next), axis=-1)) \
+            + hp["smooth_spatial"] * jnp.mean(jnp.sum(jnp.square(mu - mu_near), axis=-1))
+    return loss
 
 
 def adam_step(params: Any, opt_state: Any, grads: Any, lr: jax.Array, opt: optax.GradientTransformation = ADAM

@@ -19,7 +19,7 @@ from flax import struct
 from exojax.agents.ddpg import buffer as buffer_lib
 from exojax.agents.ddpg import networks, nstep
 from exojax.agents.ddpg import normalizer as norm_lib
-from exojax.agents.ddpg.config import SWEEPABLE, Config
+from exojax.agents.ddpg.config import Config
 from exojax.agents.ddpg.losses import optimizer
 from exojax.agents.wrappers import AutoResetWrapper, has_autoreset
 
@@ -51,7 +51,7 @@ class TrainState:
     buffer: buffer_lib.Buffer  # this device's shard
     ou: jax.Array  # (envs on this device, action_size) OU noise state
     keys: dict[str, jax.Array]  # stream base keys (per device / iteration keys are folded in)
-    hparams: dict[str, jax.Array]  # the SWEEPABLE scalars as float32 arrays
+    hparams: dict[str, jax.Array]  # the config's sweepable scalars (`Config.sweepable`) as float32 arrays
     iteration: jax.Array  # int32, iterations done
     env_steps: jax.Array  # int32, env steps done over all envs and devices
     updates: jax.Array  # int32, gradient updates done
@@ -116,7 +116,7 @@ def n_critics(config: Config) -> int:
 
 def hparams_of(config: Config) -> dict[str, jax.Array]:
     """The sweepable scalars of `config` as float32 arrays."""
-    return {k: jnp.asarray(getattr(config, k), jnp.float32) for k in SWEEPABLE}
+    return {k: jnp.asarray(getattr(config, k), jnp.float32) for k in config.sweepable}
 
 
 def root_key(seed: int | jax.Array) -> jax.Array:

@@ -31,8 +31,12 @@ def member_hparams(config: Config, n: int, hparams: dict[str, Sequence[float] | 
     if unknown:
         raise ValueError(f"sweep hparams {unknown} cannot be vmapped; sweepable: {', '.join(SWEEPABLE)} "
                          "(structural settings need separate runs)")
+    off = sorted(set(hparams) - set(config.sweepable))
+    if off:
+        raise ValueError(f"sweep hparams {off}: the smoothness terms are compiled only when the base config turns "
+                         "them on; set agent.smooth_temporal / agent.smooth_spatial > 0 for every member first")
     out = {}
-    for k in SWEEPABLE:
+    for k in config.sweepable:
         v = np.asarray(hparams.get(k, getattr(config, k)), np.float32)
         if v.ndim == 0:
             v = np.full((n,), v, np.float32)

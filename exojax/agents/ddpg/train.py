@@ -60,8 +60,11 @@ def make_iteration(env: Any, config: Config, lay: Layout, trace_counter: list[in
 
         def actor_and_targets(args: tuple) -> tuple[tuple, jax.Array, jax.Array]:
             actor_p, aopt_, t_actor, t_critic = args
+            smooth = (jax.random.fold_in(jax.random.fold_in(k_tn, g), 1), hp, config.smooth_sigma) \
+                if config.smoothing else None  # its own stream: the target-noise key of this update, folded with 1
             aloss, agrads = jax.value_and_grad(losses.actor_loss)(actor_p, critic_p, batch, actor=actor,
-                                                                  critic=critic, stats=stats, obs_clip=clip)
+                                                                  critic=critic, stats=stats, obs_clip=clip,
+                                                                  smooth=smooth)
             actor_p, aopt_ = losses.adam_step(actor_p, aopt_, losses.pmean(agrads, AXIS), lr(hp, "actor_lr", n_upd),
                                               opt)
             t_actor = losses.soft_update(t_actor, actor_p, hp["tau"])
