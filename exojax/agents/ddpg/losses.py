@@ -4,8 +4,9 @@ Critic: regress Q(s, a) to y = r + gamma (1 - terminated) min_i Q'_i(s', a'), wi
 a' = mu'(s') (+ clipped Gaussian smoothing noise for TD3). Truncated transitions bootstrap
 (their s' is the finished episode's final observation), terminated ones do not. n-step
 transitions carry their own `discount` gamma^k (r is then the discounted k-step sum).
-Actor: deterministic policy gradient, maximise Q_1(s, mu(s)). (The C51 critic's losses, the
-same targets as distributions: `exojax.agents.ddpg.distributional`.)
+Actor: deterministic policy gradient, maximise Q_1(s, mu(s)); optionally (CAPS) minus penalties on
+how much mu moves between consecutive observations and between nearby ones (`smoothness`). (The C51
+critic's losses, the same targets as distributions: `exojax.agents.ddpg.distributional`.)
 Gradients are averaged over devices with pmean, so parameters stay identical everywhere.
 """
 
@@ -62,6 +63,17 @@ def actor_loss(actor_params: Any, critic_params: Any, batch: dict[str, jax.Array
     obs = normalize(stats, batch["obs"], obs_clip)
     q = critic.apply(jax.tree.map(lambda p: p[0], critic_params), obs, actor.apply(actor_params, obs))
     return -jnp.mean(q)
+
+
+def smoothness(actor_params: Any, batch: dict[str, jax.Array], key: jax.Array, hp: dict[str, jax.Array],
+               sigma: float, *, actor: networks.Actor, stats: RunningStats | None, obs_clip: float) -> jax.Array:
+    """CAPS penalties: smooth_temporal mean |mu(s) - mu(s')|^2 + smooth_spatial mean |mu(s) - mu(s + sigma e)|^2."""
+    obs = normalize(stats, batch["obs"], obs_clip)
+    mu = actor.apply(actor_params, obs)
+    mu_next = actor.apply(actor_params, normalize(stats, batch["next_obs"], obs_clip))
+    mu_near = actor.apply(actor_params, obs + sigma * jax.random.normal(key, obs.shape, obs.dtype))
+    return (hp["smooth_temporal"] * jnp.mean(jnp.sum(jnp.square(mu - mu_next), axis=-1))
+            + hp["smooth_spatial"] * jnp.mean(jnp.sum(jnp.square(mu - mu_near), axis=-1)))
 
 
 def adam_step(params: Any, opt_state: Any, grads: Any, lr: jax.Array, opt: optax.GradientTransformation = ADAM

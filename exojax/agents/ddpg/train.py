@@ -50,6 +50,7 @@ def make_iteration(env: Any, config: Config, lay: Layout, trace_counter: list[in
         actor_loss = functools.partial(distributional.actor_loss, z=z)
     else:
         critic_loss, actor_loss = losses.critic_loss, losses.actor_loss
+
     noise_factor = schedules.noise_factor(config)
 
     def lr(hp: dict[str, jax.Array], name: str, n_upd: jax.Array) -> jax.Array:
@@ -67,8 +68,16 @@ def make_iteration(env: Any, config: Config, lay: Layout, trace_counter: list[in
 
         def actor_and_targets(args: tuple) -> tuple[tuple, jax.Array, jax.Array]:
             actor_p, aopt_, t_actor, t_critic = args
-            aloss, agrads = jax.value_and_grad(actor_loss)(actor_p, critic_p, batch, actor=actor,
-                                                                  critic=critic, stats=stats, obs_clip=clip)
+
+            def objective(a_p: Any) -> jax.Array:
+                loss = actor_loss(a_p, critic_p, batch, actor=actor, critic=critic, stats=stats, obs_clip=clip)
+                if config.smoothing:  # its own noise stream: this update's target-noise key, folded with 1
+                    k_smooth = jax.random.fold_in(jax.random.fold_in(k_tn, g), 1)
+                    loss = loss + losses.smoothness(a_p, batch, k_smooth, hp, config.smooth_sigma, actor=actor,
+                                                    stats=stats, obs_clip=clip)
+                return loss
+
+            aloss, agrads = jax.value_and_grad(objective)(actor_p)
             actor_p, aopt_ = losses.adam_step(actor_p, aopt_, losses.pmean(agrads, AXIS), lr(hp, "actor_lr", n_upd),
                                               opt)
             t_actor = losses.soft_update(t_actor, actor_p, hp["tau"])
