@@ -183,6 +183,14 @@ DRIVER_ACTION_ROWS = (
     ("impedance", "DDPG, offsets +-0.5 deg, expo 0.8, reward joint weights 1 / 1 / 2 (`env.joint_weights`)",
      ("driver/ddpg_expo08_w112/members/*",)),
 )
+# Learner options on the driver (`[agent]`; summary only): the expo-0.8 setting as the base, one
+# option changed per row, each 3 seeds trained as one sweep for 300 k env steps.
+LEARNER_ROWS = (
+    ("impedance", "DDPG, expo 0.8 (the base: 1-step returns, no smoothness)", ("driver/ddpg_expo08/members/*",)),
+    ("impedance", "+ 3-step returns (`agent.n_step = 3`)", ("learner/expo08_nstep3/members/*",)),
+    ("impedance", "+ action smoothness (`agent.smooth_temporal = 0.3`, `smooth_spatial = 0.3`)",
+     ("learner/expo08_caps03/members/*",)),
+)
 # The driver with its damping in the actuator (`env.driver.damping = "implicit"`): MJX keeps that
 # damping implicit even while the motor saturates, native MuJoCo does not (summary only).
 IMPLICIT_ROWS = (
@@ -229,6 +237,26 @@ def drive_table(rows: tuple = DRIVE_ROWS, paper: bool = True) -> list[str]:
     p1, p2 = (" / ".join("n/a" if PAPER[s][j] is None else f"{PAPER[s][j]:.2f}" for j in JOINTS) for s in (1, 2))
     lines.append(f"| torque | Rose et al. 2021, their OpenSim simulator (text) | - | {p1} | n/a | {p2} |")
     return lines
+
+
+def sweep_time_lines(rows: tuple) -> list[str]:
+    """Training wall time of each row's sweep (run.json), for the cost side of a comparison."""
+    lines = []
+    for _, label, patterns in rows:
+        folders = _seed_folders(patterns)
+        info = _read_json(folders[0].parent.parent / "run.json") if folders else {}
+        attempts = info.get("attempts", info.get("sessions", []))
+        train_s = info.get("train_s", sum(a.get("train_s", 0.0) for a in attempts))
+        if train_s:
+            lines.append(f"- {label}: {len(folders)} members trained in {train_s / 60:.0f} min (wall, compile apart)")
+    if lines:
+        lines.append("- These sweeps shared the 2 cores with other work (each other, tests), so their wall times "
+                     "are not a speed comparison; `docs/benchmarks.md` has the clean throughput figures.")
+    return lines
+
+
+def _read_json(path: Path) -> dict:
+    return json.loads(path.read_text()) if path.is_file() else {}
 
 
 def readme_block() -> str:
@@ -286,6 +314,11 @@ def build() -> str:
         out += ["What the policy commands on the driver (1 ms physics steps, 300 k env steps, seeds 0-2; "
                 "`docs/results/driver/`): setpoint offsets per joint, through a linear map or the expo curve "
                 "(1 - e) a + e a^3, whose slope near zero is 1 - e:", ""] + actions + [""]
+    learner = drive_table(LEARNER_ROWS, paper=False)
+    if learner:
+        out += ["Learner options on the driver (expo 0.8 offsets, 1 ms physics steps, 300 k env steps, seeds 0-2 "
+                "as one sweep each; `docs/results/learner/`):", ""] + learner + [""] + sweep_time_lines(LEARNER_ROWS)
+        out += [""]
     implicit = drive_table(IMPLICIT_ROWS, paper=False)
     if implicit:
         out += ["The driver with its damping inside the exo actuator (`env.driver.damping = \"implicit\"`, "

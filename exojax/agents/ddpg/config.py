@@ -174,6 +174,8 @@ class Config:
     def distributional(self) -> bool:
         """True with the C51 critic (`critic_type = "c51"`)."""
         return self.critic_type == "c51"
+
+    @property
     def smoothing(self) -> bool:
         """True when the actor's loss carries the smoothness terms (smooth_temporal or smooth_spatial > 0)."""
         return self.smooth_temporal > 0.0 or self.smooth_spatial > 0.0
