@@ -218,7 +218,7 @@ def test_experiment_toml_and_set_override(tmp_path: Path):
 def test_checkpoints_without_the_new_fields_still_match_their_agent_config():
     """A checkpoint written before the C51 fields existed holds an agent config without them: they count
     as their defaults, so an unchanged run resumes; a run that turned C51 on does not match it."""
-    from exojax.pipeline.session import agent_config_matches
+    from exojax.pipeline.training_attempt import agent_config_matches
 
     agent = ddpg.Config(num_envs=8)
     old = {k: v for k, v in to_dict(agent).items() if k not in ("critic_type", "num_atoms", "v_min", "v_max")}
