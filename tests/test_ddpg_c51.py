@@ -9,6 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from ddpg_helpers import check_reproducible_and_resumes, leaves_equal
 from exojax import policy as policy_lib
 from exojax.agents import ddpg
 from exojax.agents.ddpg import distributional as dist
@@ -25,12 +26,6 @@ BASE = ddpg.Config(actor_hidden=(16, 16), critic_hidden=(16, 16), num_envs=4, up
 ALL = BASE.replace(twin_critics=True, target_noise=0.2, policy_delay=2, exploration="ou", normalize_observations=True,
                    n_step=3, layer_norm=True, noise_sigma_range=(0.05, 0.6), weight_decay=0.01,
                    lr_schedule="cosine", lr_floor=0.2, noise_schedule="linear", schedule_env_steps=160)
-
-
-def _leaves_equal(a, b) -> bool:
-    la, lb = jax.tree.leaves(jax.device_get(a)), jax.tree.leaves(jax.device_get(b))
-    return len(la) == len(lb) and all(np.array_equal(np.asarray(x), np.asarray(y), equal_nan=True)
-                                      for x, y in zip(la, lb))
 
 
 def _project(probs, reward, discount):
@@ -177,7 +172,7 @@ def test_defaults_off_and_state_shapes():
     assert c51.params.target_critic["params"]["out"]["bias"].shape == (2, 2, 11)
     # the rest of the state is the same pytree, and the actor the same values
     assert jax.tree.structure(plain) == jax.tree.structure(ddpg.init(env, BASE, 0))
-    assert _leaves_equal(plain.params.actor, c51.params.actor)
+    assert leaves_equal(plain.params.actor, c51.params.actor)
 
 
 @pytest.mark.parametrize("changes, match", [
@@ -234,13 +229,13 @@ def test_every_option_with_c51_reproducible_resumes_and_exports(tmp_path: Path):
     kw = dict(seed=3, iterations_per_chunk=10)  # the half run ends on a chunk boundary: same metrics rows
     full = ddpg.train(env, ALL, num_env_steps=160, **kw)
     again = ddpg.train(env, ALL, num_env_steps=160, **kw)
-    assert _leaves_equal(full.state, again.state)
+    assert leaves_equal(full.state, again.state)
     ckpt = tmp_path / "run"
     ddpg.train(env, ALL, num_env_steps=80, checkpoint_dir=ckpt, **kw)
     resumed = ddpg.train(env, ALL, num_env_steps=160, checkpoint_dir=ckpt, **kw)
-    assert _leaves_equal(full.state, resumed.state)
+    assert leaves_equal(full.state, resumed.state)
     rows = lambda r: [{k: v for k, v in row.items() if k not in TIMING_KEYS} for row in r.metrics]  # noqa: E731
-    assert _leaves_equal(rows(full), rows(resumed)) and _leaves_equal(rows(full), rows(again))
+    assert leaves_equal(rows(full), rows(resumed)) and leaves_equal(rows(full), rows(again))
     assert all(np.isfinite(r["q_mean"]) and np.isfinite(r["critic_loss"]) for r in full.metrics[2:])
     spec = full.network["critic"]
     assert (spec["output"], spec["num_atoms"], spec["v_min"], spec["v_max"]) == ("c51 logits", 11, -1.0, 9.0)
@@ -258,24 +253,8 @@ def test_every_option_with_c51_reproducible_resumes_and_exports(tmp_path: Path):
                          ids=["c51", "twin", "nstep_layer_norm"])
 def test_c51_reproducible_and_resumes_bitwise(changes, tmp_path: Path):
     """Same seed twice -> identical states; 5 chunks, checkpoint, restore, 5 more == 10 straight."""
-    cfg = BASE.replace(**changes)
-    env = ProbeEnv("constant", horizon=3)
-    chunk = ddpg.make_train_chunk(env, cfg, 4)
-
-    def run(state, n):
-        for _ in range(n):
-            state, m = chunk(state)
-        return state, m
-
-    full, m_full = run(ddpg.init(env, cfg, 7), 10)
-    again, m_again = run(ddpg.init(env, cfg, 7), 10)
-    assert _leaves_equal(full, again) and _leaves_equal(m_full, m_again)
-    half, _ = run(ddpg.init(env, cfg, 7), 5)
-    ddpg.save(tmp_path / "c", half, config=cfg)
-    restored, meta = ddpg.restore(tmp_path / "c", ddpg.init(env, cfg, 0))
+    _, meta = check_reproducible_and_resumes(BASE.replace(**changes), tmp_path)
     assert meta["config"]["critic_type"] == "c51"
-    resumed, m_resumed = run(restored, 5)
-    assert _leaves_equal(full, resumed) and _leaves_equal(m_full, m_resumed)
 
 
 def test_sweep_with_c51_equals_members_one_by_one():

@@ -10,6 +10,7 @@ import optax
 import pytest
 from brax.envs.base import Env, State
 
+from ddpg_helpers import check_reproducible_and_resumes, leaves_equal
 from exojax import policy as policy_lib
 from exojax.agents import ddpg
 from exojax.agents.ddpg import losses, networks, nstep, schedules
@@ -33,12 +34,6 @@ OPTIONS = {
 }
 ALL = BASE.replace(twin_critics=True, target_noise=0.2, policy_delay=2, exploration="ou", normalize_observations=True,
                    **{k: v for opts in OPTIONS.values() for k, v in opts.items()})
-
-
-def _leaves_equal(a, b) -> bool:
-    la, lb = jax.tree.leaves(jax.device_get(a)), jax.tree.leaves(jax.device_get(b))
-    return len(la) == len(lb) and all(np.array_equal(np.asarray(x), np.asarray(y), equal_nan=True)
-                                      for x, y in zip(la, lb))
 
 
 class CounterEnv(Env):
@@ -306,31 +301,21 @@ def test_smoothness_sweeps_only_when_switched_on():
 @pytest.mark.slow  # the default run covers every option at once: test_all_options_reproducible_and_resume_through_train
 @pytest.mark.parametrize("option", sorted(OPTIONS))
 def test_option_reproducible_and_resumes_bitwise(option, tmp_path: Path):
-    """Same seed twice -> identical states; 5 chunks, checkpoint, restore, 5 more == 10 straight."""
+    """Same seed twice -> identical states; 5 chunks, checkpoint, restore, 5 more == 10 straight; another
+    seed and the run without the option differ."""
     cfg = BASE.replace(**OPTIONS[option])
     env = ProbeEnv("constant", horizon=3)
+    full, _ = check_reproducible_and_resumes(cfg, tmp_path)
     chunk = ddpg.make_train_chunk(env, cfg, 4)
-
-    def run(state, n):
-        for _ in range(n):
-            state, m = chunk(state)
-        return state, m
-
-    full, m_full = run(ddpg.init(env, cfg, 7), 10)
-    again, m_again = run(ddpg.init(env, cfg, 7), 10)
-    assert _leaves_equal(full, again) and _leaves_equal(m_full, m_again)
-    other, _ = run(ddpg.init(env, cfg, 8), 10)
-    assert not _leaves_equal(full.params, other.params)
-    half, _ = run(ddpg.init(env, cfg, 7), 5)
-    ddpg.save(tmp_path / "c", half, config=cfg)
-    restored, _ = ddpg.restore(tmp_path / "c", ddpg.init(env, cfg, 0))
-    resumed, m_resumed = run(restored, 5)
-    assert _leaves_equal(full, resumed) and _leaves_equal(m_full, m_resumed)
+    other = ddpg.init(env, cfg, 8)
+    for _ in range(10):
+        other, _ = chunk(other)
+    assert not leaves_equal(full.params, other.params)
     plain = ddpg.make_train_chunk(env, BASE, 4)
     state = ddpg.init(env, BASE, 7)
     for _ in range(10):
         state, _ = plain(state)
-    assert not _leaves_equal(full.params, state.params)  # the option does change the run
+    assert not leaves_equal(full.params, state.params)  # the option does change the run
 
 
 def test_weight_decay_is_adamw():
@@ -358,12 +343,12 @@ def test_all_options_reproducible_and_resume_through_train(tmp_path: Path):
     kw = dict(seed=3, iterations_per_chunk=10)  # the half run ends on a chunk boundary: same metrics rows
     full = ddpg.train(env, ALL, num_env_steps=STEPS, **kw)
     again = ddpg.train(env, ALL, num_env_steps=STEPS, **kw)
-    assert _leaves_equal(full.state, again.state)
+    assert leaves_equal(full.state, again.state)
     ckpt = tmp_path / "run"
     ddpg.train(env, ALL, num_env_steps=STEPS // 2, checkpoint_dir=ckpt, **kw)
     resumed = ddpg.train(env, ALL, num_env_steps=STEPS, checkpoint_dir=ckpt, **kw)
-    assert _leaves_equal(full.state, resumed.state)
+    assert leaves_equal(full.state, resumed.state)
     drop = ("wall_s", "env_steps_per_s", "updates_per_s", "eta_s")
     rows = lambda r: [{k: v for k, v in row.items() if k not in drop} for row in r.metrics]  # noqa: E731
-    assert _leaves_equal(rows(full), rows(resumed))
+    assert leaves_equal(rows(full), rows(resumed))
     assert full.network["actor"]["layer_norm"] and full.network["critic"]["layer_norm"]  # the result describes its nets
