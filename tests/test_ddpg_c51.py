@@ -138,6 +138,19 @@ def test_critic_loss_gradient_vanishes_when_the_critic_predicts_its_target():
     np.testing.assert_allclose(float(aux["q_mean"]), -0.1, atol=1e-6)
 
 
+def test_actor_loss_is_minus_critic_1s_expected_value():
+    """Twins with expected values 0.15 and -0.1 everywhere: the actor follows critic 1 (not the minimum)."""
+    p0, p1 = np.array([0.1, 0.2, 0.3, 0.25, 0.15]), np.array([0.3, 0.1, 0.2, 0.2, 0.2])
+    critic, params = _constant_critic(np.log(np.stack([p0, p1])), 2)
+    actor = networks.Actor((8,), 1)
+    ap = actor.init(jax.random.PRNGKey(1), jnp.zeros((1, 1)))
+    loss = jax.jit(lambda a, c: dist.actor_loss(a, c, {"obs": jnp.linspace(-1, 1, 6)[:, None]}, actor=actor,
+                                                critic=critic, stats=None, obs_clip=10.0, z=Z5))
+    np.testing.assert_allclose(float(loss(ap, params)), -0.15, atol=1e-6)
+    swapped = jax.tree.map(lambda x: x[::-1], params)
+    np.testing.assert_allclose(float(loss(ap, swapped)), 0.1, atol=1e-6)
+
+
 def test_target_termination_time_limit_and_nstep_discount():
     """Row 0 terminated: all mass at r. Row 1 a time limit (truncated, not terminated): bootstraps with
     gamma. Row 2 an n-step row: its own discount gamma^k. Same next distribution p' in every row."""
@@ -313,3 +326,18 @@ def test_c51_learns_the_probe_value_and_a_point_mass(kind, twin, expected):
     atom = int(round((expected - cfg.v_min) / 0.25))
     assert np.asarray(jax.nn.softmax(logits, axis=-1))[..., atom].min() > 0.9
     assert abs(res.metrics[-1]["q_mean"] - expected) < 0.05
+
+
+@pytest.mark.slow  # minutes; the actor loss itself is checked in test_actor_loss_is_minus_critic_1s_expected_value
+def test_c51_actor_finds_the_optimal_action():
+    """action_reward: reward -(a - 0.5 obs[0])^2, every step terminates: mu(s) = 0.5 s[0], Q = the reward."""
+    cfg = ddpg.Config(actor_hidden=(64, 64, 64), critic_hidden=(64, 64, 64), num_envs=8, updates_per_iteration=8,
+                      batch_size=64, buffer_size=4096, warmup_steps=0, gamma=0.5, tau=0.05, noise_sigma=0.5,
+                      critic_type="c51", num_atoms=51, v_min=-2.5, v_max=0.5)
+    res = ddpg.train(ProbeEnv("action_reward"), cfg, seed=0, num_env_steps=8 * 400, iterations_per_chunk=400)
+    actor, critic = modules(cfg, 1)
+    obs = np.stack([np.linspace(-0.9, 0.9, 7), np.zeros(7)], axis=1).astype(np.float32)
+    np.testing.assert_allclose(np.asarray(actor.apply(res.params.actor, obs))[:, 0], 0.5 * obs[:, 0], atol=0.05)
+    logits = networks.apply_critics(critic, res.params.critic, jnp.asarray(obs), jnp.full((7, 1), 0.5))[0]
+    z = dist.support(cfg.num_atoms, cfg.v_min, cfg.v_max)
+    np.testing.assert_allclose(np.asarray(dist.expected_value(logits, z)), -np.square(0.5 - 0.5 * obs[:, 0]), atol=0.05)
