@@ -91,13 +91,14 @@ class Config:
     weight_decay: float = 0.0
     # Critic: "mse" regresses a scalar Q to the TD target (the paper's); "c51" learns the return's
     # distribution as probabilities on `num_atoms` fixed atoms evenly spaced over [v_min, v_max]
-    # (Bellemare et al. 2017, as in FastTD3), trained by cross-entropy to the projected target
-    # distribution, Q being its expected value (FastTD3's default critic). The cross-entropy's scale
-    # does not grow with the return's, unlike the squared TD error. Targets outside the support
-    # land on its end atoms, so the range must cover the returns the reward can reach. Defaults are
-    # FastTD3's: 101 atoms on [-250, 250]. The exo's reward is <= 0 and q_mean falls to about -31
-    # in a default run (docs/results/default), so a range like [-100, 0] spends the atoms better.
-    # num_atoms, v_min and v_max shape the compiled program (not sweepable); "mse" ignores them.
+    # (Bellemare et al. 2017, as in FastTD3, whose default critic it is), trained by cross-entropy
+    # (critic_loss) to the projected target distribution; Q is its expected value (q_mean). The
+    # cross-entropy's scale does not grow with the return's, unlike the squared TD error. Targets
+    # outside the support land on its end atoms, so the range must cover the returns the reward can
+    # reach. Defaults are FastTD3's: 101 atoms on [-250, 250]. The exo's reward is <= 0 and q_mean
+    # falls to about -31 in a default run (docs/results/default), so a range like [-100, 0] spends
+    # the atoms better there. num_atoms, v_min and v_max shape the compiled program (not sweepable);
+    # "mse" ignores them.
     critic_type: Literal["mse", "c51"] = "mse"
     num_atoms: int = 101
     v_min: float = -250.0
