@@ -30,7 +30,7 @@ OPTIONS = {
     "schedules": dict(lr_schedule="cosine", lr_floor=0.2, noise_schedule="linear", noise_floor=0.1,
                       schedule_env_steps=STEPS),
     "weight_decay": dict(weight_decay=0.01),
-    "smoothness": dict(smooth_temporal=0.5, smooth_spatial=0.3, smooth_sigma=0.1),
+    "smoothness": dict(smooth_temporal=0.5, smooth_spatial=0.3, smooth_sigma=0.1, smooth_weights=(0.5,)),
 }
 ALL = BASE.replace(twin_critics=True, target_noise=0.2, policy_delay=2, exploration="ou", normalize_observations=True,
                    **{k: v for opts in OPTIONS.values() for k, v in opts.items()})
@@ -264,6 +264,44 @@ def test_smoothness_penalty_by_hand():
     assert want > 0.0
     zero = {k: jnp.float32(0.0) for k in hp}
     assert float(losses.smoothness(ap, batch, k5, zero, 0.1, **kw)) == 0.0
+
+
+def test_smoothness_weights_by_hand():
+    """smooth_weights w weighs each action's squared difference: sum_i w_i d_i^2; all ones equal no weights
+    exactly, and a zero weight takes that action out of the penalty."""
+    cfg = BASE.replace(smooth_temporal=0.7, smooth_spatial=0.2)
+    actor, _ = modules(cfg, 3)
+    k1, k2, k3, k5 = jax.random.split(jax.random.PRNGKey(1), 4)
+    obs, next_obs = jax.random.normal(k1, (8, 3)), jax.random.normal(k2, (8, 3))
+    ap = actor.init(k3, obs)
+    batch = {"obs": obs, "next_obs": next_obs}
+    kw = dict(actor=actor, stats=None, obs_clip=10.0)
+    hp = {"smooth_temporal": jnp.float32(0.7), "smooth_spatial": jnp.float32(0.2)}
+    w = (0.0, 0.5, 2.0)
+    got = losses.smoothness(ap, batch, k5, hp, 0.1, weights=w, **kw)
+    mu, mu_next = np.asarray(actor.apply(ap, obs)), np.asarray(actor.apply(ap, next_obs))
+    mu_near = np.asarray(actor.apply(ap, obs + 0.1 * jax.random.normal(k5, obs.shape)))
+    want = (0.7 * np.mean(np.sum(np.array(w) * (mu - mu_next) ** 2, -1))
+            + 0.2 * np.mean(np.sum(np.array(w) * (mu - mu_near) ** 2, -1)))
+    np.testing.assert_allclose(float(got), want, rtol=1e-5)
+    ones = losses.smoothness(ap, batch, k5, hp, 0.1, weights=(1.0, 1.0, 1.0), **kw)
+    assert float(ones) == float(losses.smoothness(ap, batch, k5, hp, 0.1, **kw))
+    # the penalty's gradient does not reach the output row of an action weighted 0
+    grads = jax.grad(lambda p: losses.smoothness(p, batch, k5, hp, 0.1, weights=w, **kw))(ap)
+    out = grads["params"]["out"]
+    assert float(jnp.abs(out["kernel"][:, 0]).max()) == 0.0 and float(out["bias"][0]) == 0.0
+    assert float(jnp.abs(out["kernel"][:, 2]).max()) > 0.0
+
+
+def test_smoothness_weights_checked():
+    """Negative or non-finite weights, and a count that is not the env's action size, are refused by name."""
+    for bad in ([], [1.0, -0.1], [float("nan")]):
+        with pytest.raises(ValueError, match="smooth_weights"):
+            ddpg.Config(smooth_weights=bad)
+    cfg = BASE.replace(smooth_temporal=0.5, smooth_weights=(1.0, 1.0, 1.0))
+    env = ProbeEnv("action_reward")
+    with pytest.raises(ValueError, match="smooth_weights has 3 values; the env has 1 actions"):
+        ddpg.train(env, cfg, num_env_steps=16, seed=0)
 
 
 def test_smoothness_steadies_the_actor():

@@ -112,6 +112,10 @@ class Config:
     smooth_temporal: float = 0.0
     smooth_spatial: float = 0.0
     smooth_sigma: float = 0.05
+    # Per action dimension weights of both penalties' squared differences (one value per action,
+    # >= 0); None weighs every dimension 1. Lets one joint be held still (the exo's ankle, say) while
+    # the others act freely. Shapes the compiled program, so it is not sweepable.
+    smooth_weights: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
         for name in ("actor_hidden", "critic_hidden"):
@@ -149,6 +153,11 @@ class Config:
         for name in ("schedule_env_steps", "weight_decay", "smooth_temporal", "smooth_spatial", "smooth_sigma"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+        if self.smooth_weights is not None:
+            w = tuple(float(x) for x in self.smooth_weights)
+            if not w or any(not (x >= 0.0 and math.isfinite(x)) for x in w):
+                raise ValueError(f"smooth_weights must be a non-empty list of finite weights >= 0, got {list(w)}")
+            object.__setattr__(self, "smooth_weights", w)  # a list from TOML: keep Config hashable
         if self.critic_type not in CRITIC_TYPES:
             raise ValueError(f"critic_type must be one of {', '.join(CRITIC_TYPES)}, got {self.critic_type!r}")
         if self.num_atoms < 2:

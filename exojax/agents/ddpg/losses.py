@@ -66,14 +66,20 @@ def actor_loss(actor_params: Any, critic_params: Any, batch: dict[str, jax.Array
 
 
 def smoothness(actor_params: Any, batch: dict[str, jax.Array], key: jax.Array, hp: dict[str, jax.Array],
-               sigma: float, *, actor: networks.Actor, stats: RunningStats | None, obs_clip: float) -> jax.Array:
-    """CAPS penalties: smooth_temporal mean |mu(s) - mu(s')|^2 + smooth_spatial mean |mu(s) - mu(s + sigma e)|^2."""
+               sigma: float, *, actor: networks.Actor, stats: RunningStats | None, obs_clip: float,
+               weights: tuple[float, ...] | None = None) -> jax.Array:
+    """CAPS penalties: smooth_temporal mean |mu(s) - mu(s')|_w^2 + smooth_spatial mean |mu(s) - mu(s + sigma e)|_w^2,
+    |d|_w^2 = sum_i w_i d_i^2 (w = 1 when `weights` is None)."""
     obs = normalize(stats, batch["obs"], obs_clip)
     mu = actor.apply(actor_params, obs)
     mu_next = actor.apply(actor_params, normalize(stats, batch["next_obs"], obs_clip))
     mu_near = actor.apply(actor_params, obs + sigma * jax.random.normal(key, obs.shape, obs.dtype))
-    return (hp["smooth_temporal"] * jnp.mean(jnp.sum(jnp.square(mu - mu_next), axis=-1))
-            + hp["smooth_spatial"] * jnp.mean(jnp.sum(jnp.square(mu - mu_near), axis=-1)))
+
+    def norm2(d: jax.Array) -> jax.Array:
+        sq = jnp.square(d) if weights is None else jnp.square(d) * jnp.asarray(weights, d.dtype)
+        return jnp.mean(jnp.sum(sq, axis=-1))
+
+    return hp["smooth_temporal"] * norm2(mu - mu_next) + hp["smooth_spatial"] * norm2(mu - mu_near)
 
 
 def adam_step(params: Any, opt_state: Any, grads: Any, lr: jax.Array, opt: optax.GradientTransformation = ADAM

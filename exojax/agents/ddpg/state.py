@@ -147,6 +147,9 @@ def init_device(env: Any, config: Config, lay: Layout, key: jax.Array, hparams: 
     dev = jax.lax.axis_index(AXIS)
     streams = {name: jax.random.fold_in(key, c) for name, c in STREAMS.items()}
     obs_size, action_size = env_sizes(env)
+    if config.smooth_weights is not None and len(config.smooth_weights) != action_size:
+        raise ValueError(f"smooth_weights has {len(config.smooth_weights)} values; the env has {action_size} actions "
+                         "(give one weight per action)")
     actor, critic = modules(config, action_size)
     k_actor, k_critic = jax.random.split(streams["init"])
     actor_params = actor.init(k_actor, jnp.zeros((1, obs_size)))

@@ -74,7 +74,7 @@ def make_iteration(env: Any, config: Config, lay: Layout, trace_counter: list[in
                 if config.smoothing:  # its own noise stream: this update's target-noise key, folded with 1
                     k_smooth = jax.random.fold_in(jax.random.fold_in(k_tn, g), 1)
                     loss = loss + losses.smoothness(a_p, batch, k_smooth, hp, config.smooth_sigma, actor=actor,
-                                                    stats=stats, obs_clip=clip)
+                                                    stats=stats, obs_clip=clip, weights=config.smooth_weights)
                 return loss
 
             aloss, agrads = jax.value_and_grad(objective)(actor_p)
