@@ -178,6 +178,22 @@ def test_passive_muscle_torque_resists_stretch(fixed, joint):
     assert np.all((ratio > 0.7) & (ratio < 1.4))
 
 
+def test_passive_curve_is_the_least_squares_fit():
+    """The shipped (fpmax, lmax) minimise the relative-error fit to Thelen's curve: the fit over [1, 1.6]
+    fixes fpmax / (b - 1)^2 alone (b = (1 + lmax) / 2 > 1.6), whose optimum has a closed form."""
+    fpmax, lmax = musc.passive_params()
+    b = 0.5 * (1.0 + lmax)
+    assert b > 1.6  # the fitted range is all quadratic
+    L = np.linspace(1.0, 1.6, 121)
+    t = musc.thelen_passive(L)
+    x, w = 0.5 * (L - 1.0) ** 2, 1.0 / (t + 0.05)  # curve = c x, c = fpmax / (b - 1)^2
+    c = np.sum(w**2 * x * t) / np.sum(w**2 * x * x)
+    np.testing.assert_allclose(fpmax / (b - 1.0) ** 2, c, rtol=2e-4)  # the constants' 4 decimals
+    best = musc.passive_fit_cost(c * (b - 1.0) ** 2, lmax)
+    assert musc.passive_fit_cost(fpmax, lmax) <= best * (1 + 1e-6)
+    assert musc.passive_fit_cost(fpmax * 1.01, lmax) > best * 1.001  # off the ridge costs
+
+
 def test_biarticular_muscles_span_two_joints(default):
     m = default.mj_model
     for name in ("hamstrings", "rect_fem", "gastroc"):

@@ -33,7 +33,7 @@ make the curves stiffer toward the range ends than the real (compliant-tendon) m
 Passive curve: MuJoCo's passive force is quadratic in L from 1 to b = (1 + lmax) / 2 and
 linear beyond, scaled by fpmax. `passive_params()` fits (fpmax, lmax) to Thelen 2003's
 exp(kPE (L - 1) / e0) curve (kPE 4, e0 0.6: F = F0 at L = 1.6) by least squares on the
-relative error over L in [1, 1.6]: fpmax ~ 1.22, lmax ~ 2.22. Within ~25 % of Thelen for
+relative error over L in [1, 1.6]: fpmax 1.2163, lmax 2.2239. Within ~25 % of Thelen for
 L <= 1.4 (where gait stays); beyond 1.5 MuJoCo's curve is softer (0.58 F0 at 1.6).
 """
 
@@ -97,20 +97,25 @@ def mujoco_passive(L: np.ndarray, fpmax: float, lmax: float) -> np.ndarray:
     return np.where(L <= 1.0, 0.0, np.where(L <= b, quad, lin))
 
 
-@functools.lru_cache(maxsize=1)
+# (fpmax, lmax) of MuJoCo's passive curve on Thelen's over L in [1, 1.6] (least squares on the
+# relative error, `passive_fit_cost`). With b = (1 + lmax) / 2 beyond 1.6 the whole fitted range
+# lies on the quadratic part, so the fit fixes only fpmax / (b - 1)^2: every lmax >= 2.2 with the
+# matching fpmax is optimal. A solver's path picks one point of that ridge, and which one changes
+# with the scipy version, so the model ships this one (tests check it is on the optimum).
+PASSIVE_FPMAX = 1.2163
+PASSIVE_LMAX = 2.2239
+
+
 def passive_params() -> tuple[float, float]:
     """(fpmax, lmax) of MuJoCo's passive curve fitted to Thelen's over L in [1, 1.6]."""
-    from scipy.optimize import least_squares
+    return PASSIVE_FPMAX, PASSIVE_LMAX
 
+
+def passive_fit_cost(fpmax: float, lmax: float) -> float:
+    """Sum of squared relative errors (floor 0.05) of MuJoCo's passive curve against Thelen's over L in [1, 1.6]."""
     L = np.linspace(1.0, 1.6, 121)
     target = thelen_passive(L)
-    # relative error (with a floor) so the low-strain region where gait lives counts
-    fit = least_squares(
-        lambda p: (mujoco_passive(L, *p) - target) / (target + 0.05),
-        x0=[1.3, 1.6], bounds=([0.1, 1.05], [10.0, 4.0]),
-    )
-    fpmax, lmax = (float(round(v, 4)) for v in fit.x)
-    return fpmax, lmax
+    return float(np.sum(((mujoco_passive(L, fpmax, lmax) - target) / (target + 0.05)) ** 2))
 
 
 def length_range(m: Muscle) -> tuple[float, float]:
