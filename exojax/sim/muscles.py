@@ -39,7 +39,6 @@ L <= 1.4 (where gait stays); beyond 1.5 MuJoCo's curve is softer (0.58 F0 at 1.6
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass
 
 import numpy as np
