@@ -27,15 +27,18 @@ def env():
 
 @pytest.fixture(scope="module")
 def compiled(env):
+    """The auto-reset env (as training runs it), compiled once for every test of the module: its step
+    is the env's step on every env whose episode goes on, so the plain-env checks read it too."""
+    wrapped = AutoResetWrapper(env)
     traces = {"step": 0}
 
     def counted_step(state, action):
         traces["step"] += 1
-        return env.step(state, action)
+        return wrapped.step(state, action)
 
     return {
-        "reset": jax.jit(jax.vmap(env.reset)),
-        "reset_to": jax.jit(jax.vmap(env.reset_to)),
+        "reset": jax.jit(jax.vmap(wrapped.reset)),
+        "reset_to": jax.jit(jax.vmap(lambda spec, key: wrapped._add_keys(env.reset_to(spec, key), key))),
         "step": jax.jit(jax.vmap(counted_step)),
         "traces": traces,
     }
@@ -141,7 +144,8 @@ def test_exo_has_authority_over_the_user(env, compiled):
             a = jnp.zeros((n, 3)) if name == "zero" else _pd_action(env, states.obs)
             states = compiled["step"](states, a)
             names = [e["name"] for e in env.observation_layout]
-            q_hist.append(np.asarray(states.obs[:, [names.index(f"{j}_r.angle") for j in ("hip", "knee", "ankle")]]))
+            obs = states.info["final_obs"]  # the episode's own last observation (obs is the next episode's)
+            q_hist.append(np.asarray(obs[:, [names.index(f"{j}_r.angle") for j in ("hip", "knee", "ankle")]]))
             err.append([float(states.metrics[f"abs_err_{j}_deg"].mean()) for j in ("hip", "knee", "ankle")])
         phase = np.arange(1, length + 1) * env.control_dt / env.desired_set.stride_time_s[d_idx]
         qb = np.stack([np.asarray(gait.lookup(env.baseline, 0, p)[0]) for p in phase])
@@ -156,13 +160,12 @@ def test_exo_has_authority_over_the_user(env, compiled):
     assert pd_des.mean() < 5.0
 
 
-def test_autoreset_resets_only_finished_envs(env):
+def test_autoreset_resets_only_finished_envs(env, compiled):
     """Envs with different episode lengths: each restarts exactly when its own cycle ends."""
-    wrapped = AutoResetWrapper(env)
-    n = 4
+    n = N_ENVS  # the compiled batch: short and long cycles alternate
     short = int(np.argmin(env.desired_set.stride_time_s))
     long_ = int(np.argmax(env.desired_set.stride_time_s))
-    idx = [short, long_, short, long_]
+    idx = np.tile([short, long_], n // 2)
     spec = EpisodeSpec(
         desired_index=jnp.asarray(idx, jnp.int32),
         desired_scale=jnp.ones(n),
@@ -172,21 +175,18 @@ def test_autoreset_resets_only_finished_envs(env):
         kd=jnp.full(n, 10.0),
         user_torque_limit=jnp.full(n, 80.0),
     )
-    keys = jax.random.split(jax.random.PRNGKey(7), n)
-    states = jax.vmap(lambda s, k: wrapped._add_keys(env.reset_to(s, k), k))(spec, keys)
-    step = jax.jit(jax.vmap(wrapped.step))
+    states = compiled["reset_to"](spec, jax.random.split(jax.random.PRNGKey(7), n))
     n_short = int(env.episode_lengths[short])
     for _ in range(n_short):
-        prev_final = states
-        states = step(states, jnp.zeros((n, 3)))
+        states = compiled["step"](states, jnp.zeros((n, 3)))
+    is_short = idx == short
     done = np.asarray(states.done)
-    assert done.tolist() == [1.0, 0.0, 1.0, 0.0]
+    assert (done[is_short] == 1.0).all() and (done[~is_short] == 0.0).all()
     steps = np.asarray(states.info["step"])
-    assert steps[0] == 0 and steps[2] == 0 and steps[1] == n_short and steps[3] == n_short
+    assert (steps[is_short] == 0).all() and (steps[~is_short] == n_short).all()
     # The finished envs keep their last observation for bootstrapping; the others equal obs.
     final = np.asarray(states.info["final_obs"])
     obs = np.asarray(states.obs)
-    np.testing.assert_array_equal(final[[1, 3]], obs[[1, 3]])
-    assert not np.allclose(final[0], obs[0])
-    assert (np.asarray(states.info["episode"]["length"])[[0, 2]] == n_short).all()
-    del prev_final
+    np.testing.assert_array_equal(final[~is_short], obs[~is_short])
+    assert not np.allclose(final[is_short], obs[is_short])
+    assert (np.asarray(states.info["episode"]["length"])[is_short] == n_short).all()
