@@ -9,10 +9,13 @@ quiet_mjx_import()
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 # Identical programs compiled by different tests (the env's vmapped step, say) hit this
-# cache instead of compiling again; it lives beside pytest's own cache.
+# cache instead of compiling again; it lives beside pytest's own cache, one folder per
+# pytest-xdist worker (JAX writes its entries in place, so two processes must not share one).
 import jax  # noqa: E402
 
-jax.config.update("jax_compilation_cache_dir", os.path.join(os.path.dirname(__file__), "..", ".pytest_cache", "jax"))
+_WORKER = os.environ.get("PYTEST_XDIST_WORKER", "main")
+jax.config.update("jax_compilation_cache_dir",
+                  os.path.join(os.path.dirname(__file__), "..", ".pytest_cache", "jax", _WORKER))
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 2.0)
 
 import gc  # noqa: E402
