@@ -190,6 +190,12 @@ LEARNER_ROWS = (
     ("impedance", "+ 3-step returns (`agent.n_step = 3`)", ("learner/expo08_nstep3/members/*",)),
     ("impedance", "+ action smoothness (`agent.smooth_temporal = 0.3`, `smooth_spatial = 0.3`)",
      ("learner/expo08_caps03/members/*",)),
+    ("impedance", "+ cosine schedules of learning rate and noise to 0.1 x (`agent.lr_schedule`, `noise_schedule`)",
+     ("learner/expo08_sched/members/*",)),
+    ("impedance", "+ action smoothness on the ankle only (`smooth_weights = [0, 0, 1]`, temporal 0.5, spatial 0.5)",
+     ("learner/expo08_ankle_caps/members/[012]",)),
+    ("impedance", "+ action smoothness on the ankle only (`smooth_weights = [0, 0, 1]`, temporal 2, spatial 0.5)",
+     ("learner/expo08_ankle_caps/members/[345]",)),
 )
 # The driver with its damping in the actuator (`env.driver.damping = "implicit"`): MJX keeps that
 # damping implicit even while the motor saturates, native MuJoCo does not (summary only).
@@ -203,7 +209,7 @@ IMPLICIT_ROWS = (
 def _seed_folders(patterns: tuple[str, ...]) -> list[Path]:
     out = []
     for p in patterns:
-        out += sorted(RESULTS.glob(p)) if "*" in p else [RESULTS / p]
+        out += sorted(RESULTS.glob(p)) if any(c in p for c in "*?[") else [RESULTS / p]
     return [f for f in out if (f / "stage1_overall.csv").is_file()]
 
 
@@ -248,7 +254,8 @@ def sweep_time_lines(rows: tuple) -> list[str]:
         attempts = info.get("attempts", info.get("sessions", []))
         train_s = info.get("train_s", sum(a.get("train_s", 0.0) for a in attempts))
         if train_s:
-            lines.append(f"- {label}: {len(folders)} members trained in {train_s / 60:.0f} min (wall, compile apart)")
+            n = len(info.get("members", folders))  # a grid sweep trains all its points in one program
+            lines.append(f"- {label}: {n} members trained in {train_s / 60:.0f} min (wall, compile apart)")
     if lines:
         lines.append("- These sweeps shared the 2 cores with other work (each other, tests), so their wall times "
                      "are not a speed comparison; `docs/benchmarks.md` has the clean throughput figures.")
