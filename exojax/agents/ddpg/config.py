@@ -127,11 +127,12 @@ class Config:
         for name in positive:
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
-        for name in ("gamma", "tau"):
+        for name in ("gamma", "tau", "lr_floor", "noise_floor"):
             v = getattr(self, name)
             if not 0.0 <= v <= 1.0:
                 raise ValueError(f"{name} must be in [0, 1], got {v}")
-        for name in ("noise_sigma", "target_noise", "target_noise_clip", "ou_theta", "warmup_steps"):
+        for name in ("noise_sigma", "target_noise", "target_noise_clip", "ou_theta", "warmup_steps",
+                     "schedule_env_steps", "weight_decay", "smooth_temporal", "smooth_spatial", "smooth_sigma"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
         if self.exploration not in ("gaussian", "ou"):
@@ -146,13 +147,6 @@ class Config:
         for name in ("lr_schedule", "noise_schedule"):
             if getattr(self, name) not in SCHEDULES:
                 raise ValueError(f"{name} must be one of {', '.join(SCHEDULES)}, got {getattr(self, name)!r}")
-        for name in ("lr_floor", "noise_floor"):
-            v = getattr(self, name)
-            if not 0.0 <= v <= 1.0:
-                raise ValueError(f"{name} must be in [0, 1], got {v}")
-        for name in ("schedule_env_steps", "weight_decay", "smooth_temporal", "smooth_spatial", "smooth_sigma"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
         if self.smooth_weights is not None:
             w = tuple(float(x) for x in self.smooth_weights)
             if not w or any(not (x >= 0.0 and math.isfinite(x)) for x in w):
