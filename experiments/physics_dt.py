@@ -22,13 +22,18 @@ SETTINGS = ((0.005, 0.005), (0.001, 0.005), (0.005, 0.01), (0.002, 0.01), (0.001
 CONTROLLERS = ("zero", "pd")
 
 
+def diagnostic_args(doc: str, out: str, repetitions: int) -> argparse.Namespace:
+    """--config (default experiments/default.toml), --out CSV and --repetitions of a driver diagnostic script."""
+    p = argparse.ArgumentParser(description=doc.splitlines()[0])
+    p.add_argument("--config", type=Path, default=Path(__file__).parent / "default.toml")
+    p.add_argument("--out", type=Path, default=Path(out))
+    p.add_argument("--repetitions", type=int, default=repetitions)
+    return p.parse_args()
+
+
 def main() -> None:
     """Evaluate every setting x controller and write one CSV row each."""
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--config", type=Path, default=Path(__file__).parent / "default.toml")
-    p.add_argument("--out", type=Path, default=Path("docs/results/driver/physics_dt.csv"))
-    p.add_argument("--repetitions", type=int, default=1)
-    a = p.parse_args()
+    a = diagnostic_args(__doc__, "docs/results/driver/physics_dt.csv", 1)
     configure_host_devices()
 
     from exojax import gait

@@ -11,11 +11,12 @@ default gains, 1 ms physics steps (the `docs/results/driver/` setting).
 
 from __future__ import annotations
 
-import argparse
 import csv
 import tempfile
 import time
 from pathlib import Path
+
+from physics_dt import diagnostic_args  # experiments/ is on sys.path when run as a script
 
 from exojax.devices import configure_host_devices
 
@@ -25,11 +26,7 @@ STAGES = (1, 2)
 
 def main() -> None:
     """Evaluate `pd` at every limit and write one CSV row per limit and stage."""
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--config", type=Path, default=Path(__file__).parent / "default.toml")
-    p.add_argument("--out", type=Path, default=Path("docs/results/driver/torque_limit.csv"))
-    p.add_argument("--repetitions", type=int, default=2)
-    a = p.parse_args()
+    a = diagnostic_args(__doc__, "docs/results/driver/torque_limit.csv", 2)
     configure_host_devices()
 
     from exojax import gait

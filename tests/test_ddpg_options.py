@@ -246,51 +246,34 @@ def test_bad_values_name_the_key(table, key):
 
 # ---- action smoothness (CAPS) ----
 
-def test_smoothness_penalty_by_hand():
-    """smoothness = lt mean |mu(s) - mu(s')|^2 + ls mean |mu(s) - mu(s + sigma e)|^2, e from the given key."""
+@pytest.mark.parametrize("weights", [None, (0.0, 0.5, 2.0)])
+def test_smoothness_penalty_by_hand(weights):
+    """smoothness = lt mean |mu(s) - mu(s')|_w^2 + ls mean |mu(s) - mu(s + sigma e)|_w^2, |d|_w^2 = sum_i w_i d_i^2
+    (w = 1 without weights), e from the given key."""
     cfg = BASE.replace(smooth_temporal=0.7, smooth_spatial=0.2)
-    actor, _ = modules(cfg, 2)
+    actor, _ = modules(cfg, 3)
     k1, k2, k3, k5 = jax.random.split(jax.random.PRNGKey(0), 4)
     obs, next_obs = jax.random.normal(k1, (8, 3)), jax.random.normal(k2, (8, 3))
     ap = actor.init(k3, obs)
     batch = {"obs": obs, "next_obs": next_obs}
-    kw = dict(actor=actor, stats=None, obs_clip=10.0)
+    kw = dict(actor=actor, stats=None, obs_clip=10.0, weights=weights)
     hp = {"smooth_temporal": jnp.float32(0.7), "smooth_spatial": jnp.float32(0.2)}
     got = losses.smoothness(ap, batch, k5, hp, 0.1, **kw)
     mu, mu_next = np.asarray(actor.apply(ap, obs)), np.asarray(actor.apply(ap, next_obs))
     mu_near = np.asarray(actor.apply(ap, obs + 0.1 * jax.random.normal(k5, obs.shape)))
-    want = 0.7 * np.mean(np.sum((mu - mu_next) ** 2, -1)) + 0.2 * np.mean(np.sum((mu - mu_near) ** 2, -1))
+    w = np.ones(3) if weights is None else np.array(weights)
+    want = 0.7 * np.mean(np.sum(w * (mu - mu_next) ** 2, -1)) + 0.2 * np.mean(np.sum(w * (mu - mu_near) ** 2, -1))
     np.testing.assert_allclose(float(got), want, rtol=1e-5)
     assert want > 0.0
     zero = {k: jnp.float32(0.0) for k in hp}
     assert float(losses.smoothness(ap, batch, k5, zero, 0.1, **kw)) == 0.0
-
-
-def test_smoothness_weights_by_hand():
-    """smooth_weights w weighs each action's squared difference: sum_i w_i d_i^2; all ones equal no weights
-    exactly, and a zero weight takes that action out of the penalty."""
-    cfg = BASE.replace(smooth_temporal=0.7, smooth_spatial=0.2)
-    actor, _ = modules(cfg, 3)
-    k1, k2, k3, k5 = jax.random.split(jax.random.PRNGKey(1), 4)
-    obs, next_obs = jax.random.normal(k1, (8, 3)), jax.random.normal(k2, (8, 3))
-    ap = actor.init(k3, obs)
-    batch = {"obs": obs, "next_obs": next_obs}
-    kw = dict(actor=actor, stats=None, obs_clip=10.0)
-    hp = {"smooth_temporal": jnp.float32(0.7), "smooth_spatial": jnp.float32(0.2)}
-    w = (0.0, 0.5, 2.0)
-    got = losses.smoothness(ap, batch, k5, hp, 0.1, weights=w, **kw)
-    mu, mu_next = np.asarray(actor.apply(ap, obs)), np.asarray(actor.apply(ap, next_obs))
-    mu_near = np.asarray(actor.apply(ap, obs + 0.1 * jax.random.normal(k5, obs.shape)))
-    want = (0.7 * np.mean(np.sum(np.array(w) * (mu - mu_next) ** 2, -1))
-            + 0.2 * np.mean(np.sum(np.array(w) * (mu - mu_near) ** 2, -1)))
-    np.testing.assert_allclose(float(got), want, rtol=1e-5)
-    ones = losses.smoothness(ap, batch, k5, hp, 0.1, weights=(1.0, 1.0, 1.0), **kw)
-    assert float(ones) == float(losses.smoothness(ap, batch, k5, hp, 0.1, **kw))
-    # the penalty's gradient does not reach the output row of an action weighted 0
-    grads = jax.grad(lambda p: losses.smoothness(p, batch, k5, hp, 0.1, weights=w, **kw))(ap)
-    out = grads["params"]["out"]
-    assert float(jnp.abs(out["kernel"][:, 0]).max()) == 0.0 and float(out["bias"][0]) == 0.0
-    assert float(jnp.abs(out["kernel"][:, 2]).max()) > 0.0
+    if weights is None:  # all ones equal no weights exactly
+        assert float(losses.smoothness(ap, batch, k5, hp, 0.1, **{**kw, "weights": (1.0,) * 3})) == float(got)
+    else:  # the penalty's gradient does not reach the output row of an action weighted 0
+        grads = jax.grad(lambda p: losses.smoothness(p, batch, k5, hp, 0.1, **kw))(ap)
+        out = grads["params"]["out"]
+        assert float(jnp.abs(out["kernel"][:, 0]).max()) == 0.0 and float(out["bias"][0]) == 0.0
+        assert float(jnp.abs(out["kernel"][:, 2]).max()) > 0.0
 
 
 def test_smoothness_weights_checked():
