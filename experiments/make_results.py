@@ -196,6 +196,8 @@ LEARNER_ROWS = (
      ("learner/expo08_ankle_caps/members/[012]",)),
     ("impedance", "+ action smoothness on the ankle only (`smooth_weights = [0, 0, 1]`, temporal 2, spatial 0.5)",
      ("learner/expo08_ankle_caps/members/[345]",)),
+    ("impedance", "+ C51 distributional critic (`agent.critic_type = \"c51\"`, 101 atoms on [-40, 0])",
+     ("learner/expo08_c51/members/*",)),
 )
 # The driver with its damping in the actuator (`env.driver.damping = "implicit"`): MJX keeps that
 # damping implicit even while the motor saturates, native MuJoCo does not (summary only).
