@@ -322,3 +322,29 @@ def test_validation_stage_refuses_a_patterns_folder_and_reads_older_settings(tmp
     _eval(out)
     with pytest.raises(R.EvalFolderError, match="validation_set"):
         _eval(out, validation_set=str(mine))
+
+
+def test_interaction_table_with_both_legs_actuated():
+    """With both legs actuated the other leg's rows have the user's columns as NaN (its user torque is not
+    recorded), so every row has the same columns and the Markdown and CSV writers take them."""
+    import math
+
+    from exojax.eval import tables
+    from exojax.eval.run import _interaction_table
+
+    joints = ("hip", "knee", "ankle", "hip_other", "knee_other", "ankle_other")
+    episodes = []
+    for k in range(2):
+        e = {}
+        for j in joints:
+            e.update({f"exo_torque_{j}_mean_abs": 10.0 + k, f"exo_abs_work_{j}_j": 2.0, f"exo_work_{j}_j": -1.0})
+            if not j.endswith("_other"):
+                e.update({f"user_torque_{j}_mean_abs": 4.0 + 2 * k, f"user_abs_work_{j}_j": 3.0,
+                          f"user_work_{j}_j": 1.0})
+        episodes.append(e)
+    rows = _interaction_table(episodes, joints)
+    assert [r["joint"] for r in rows] == list(joints)
+    assert all(list(r) == list(rows[0]) for r in rows)
+    assert rows[0]["exo_abs_torque_nm"] == 10.5 and rows[0]["user_abs_torque_nm"] == 5.0
+    assert math.isnan(rows[3]["user_abs_torque_nm"]) and rows[3]["exo_abs_torque_nm"] == 10.5
+    assert "| hip_other | 10.50 | 2.00 | -1.00 | nan | nan | nan |" in tables.markdown(rows)

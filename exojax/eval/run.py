@@ -255,9 +255,12 @@ def _interaction_table(episodes: list[dict], joints: tuple[str, ...]) -> list[di
     for j in joints:
         row = {"joint": j, "exo_abs_torque_nm": mean(f"exo_torque_{j}_mean_abs"),
                "exo_abs_work_j": mean(f"exo_abs_work_{j}_j"), "exo_net_work_j": mean(f"exo_work_{j}_j")}
-        if not j.endswith("_other"):
-            row.update(user_abs_torque_nm=mean(f"user_torque_{j}_mean_abs"),
-                       user_abs_work_j=mean(f"user_abs_work_{j}_j"), user_net_work_j=mean(f"user_work_{j}_j"))
+        # the user's columns exist for the affected leg's joints; the other leg's rows carry NaN
+        # (as in the safety table), so every row has the same columns
+        user = f"user_torque_{j}_mean_abs" in episodes[0]
+        for col, key in (("user_abs_torque_nm", f"user_torque_{j}_mean_abs"),
+                         ("user_abs_work_j", f"user_abs_work_{j}_j"), ("user_net_work_j", f"user_work_{j}_j")):
+            row[col] = mean(key) if user else float("nan")
         out.append(row)
     return out
 
