@@ -182,6 +182,10 @@ DRIVER_ACTION_ROWS = (
     ("impedance", "DDPG, offsets +-0.5 deg, expo 0.8", ("driver/ddpg_expo08/members/*",)),
     ("impedance", "DDPG, offsets +-0.5 deg, expo 0.8, reward joint weights 1 / 1 / 2 (`env.joint_weights`)",
      ("driver/ddpg_expo08_w112/members/*",)),
+    ("impedance, both legs", "PD driver on both legs (`env.actuated = \"both\"`), zero action",
+     ("driver/pd_both_legs/pd",)),
+    ("impedance, both legs", "DDPG, offsets +-0.5 deg, expo 0.8, both legs (6 actions, reward on both legs)",
+     ("driver/ddpg_expo08_both_legs/members/*",)),
 )
 # Learner options on the driver (`[agent]`; summary only): the expo-0.8 setting as the base, one
 # option changed per row, each 3 seeds trained as one sweep for 300 k env steps.
