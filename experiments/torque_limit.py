@@ -11,7 +11,6 @@ default gains, 1 ms physics steps (the `docs/results/driver/` setting).
 
 from __future__ import annotations
 
-import csv
 import tempfile
 import time
 from pathlib import Path
@@ -29,7 +28,7 @@ def main() -> None:
     a = diagnostic_args(__doc__, "docs/results/driver/torque_limit.csv", 2)
     configure_host_devices()
 
-    from exojax import gait
+    from exojax import gait, tabular
     from exojax.eval.protocol import stage_prefix
     from exojax.eval.run import evaluate
     from exojax.eval.tables import write_csv
@@ -46,24 +45,19 @@ def main() -> None:
             wall = time.perf_counter() - t0
             for stage in STAGES:
                 prefix = stage_prefix(stage)
-                overall = _read(Path(tmp) / "pd" / f"{prefix}_overall.csv")
-                safety = _read(Path(tmp) / "pd" / f"{prefix}_safety.csv")
-                row = {"torque_limit_nm": limit, "stage": stage, "episodes": int(overall["hip"]["episodes"])}
+                by_joint = {t: {r["joint"]: r for r in tabular.read_csv(Path(tmp) / "pd" / f"{prefix}_{t}.csv")}
+                            for t in ("overall", "safety")}
+                row = {"torque_limit_nm": limit, "stage": stage,
+                       "episodes": int(by_joint["overall"]["hip"]["episodes"])}
                 for j in gait.JOINTS:
-                    row[f"mae_{j}_deg"] = float(overall[j]["mae_deg_mean"])
+                    row[f"mae_{j}_deg"] = float(by_joint["overall"][j]["mae_deg_mean"])
                 for j in gait.JOINTS:
-                    row[f"at_limit_{j}_pct"] = float(safety[j]["at_torque_limit_pct_mean"])
+                    row[f"at_limit_{j}_pct"] = float(by_joint["safety"][j]["at_torque_limit_pct_mean"])
                 row["wall_s_incl_compile"] = wall
                 print(row, flush=True)
                 rows.append(row)
     write_csv(a.out, rows)
     print(f"wrote {a.out}")
-
-
-def _read(path: Path) -> dict[str, dict[str, str]]:
-    """A per-joint CSV (first column `joint`) as {joint: row}."""
-    with path.open() as f:
-        return {r["joint"]: r for r in csv.DictReader(f)}
 
 
 if __name__ == "__main__":

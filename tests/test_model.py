@@ -184,7 +184,7 @@ def test_passive_curve_is_the_least_squares_fit():
     fpmax, lmax = musc.passive_params()
     b = 0.5 * (1.0 + lmax)
     assert b > 1.6  # the fitted range is all quadratic
-    L = np.linspace(1.0, 1.6, 121)
+    L = musc.PASSIVE_FIT_L
     t = musc.thelen_passive(L)
     x, w = 0.5 * (L - 1.0) ** 2, 1.0 / (t + 0.05)  # curve = c x, c = fpmax / (b - 1)^2
     c = np.sum(w**2 * x * t) / np.sum(w**2 * x * x)

@@ -31,7 +31,7 @@ straight), tib_ant at plantarflexion beyond -15 deg. A rigid tendon and constant
 make the curves stiffer toward the range ends than the real (compliant-tendon) muscles.
 
 Passive curve: MuJoCo's passive force is quadratic in L from 1 to b = (1 + lmax) / 2 and
-linear beyond, scaled by fpmax. `passive_params()` fits (fpmax, lmax) to Thelen 2003's
+linear beyond, scaled by fpmax. `passive_params()` gives the (fpmax, lmax) that fit Thelen 2003's
 exp(kPE (L - 1) / e0) curve (kPE 4, e0 0.6: F = F0 at L = 1.6) by least squares on the
 relative error over L in [1, 1.6]: fpmax 1.2163, lmax 2.2239. Within ~25 % of Thelen for
 L <= 1.4 (where gait stays); beyond 1.5 MuJoCo's curve is softer (0.58 F0 at 1.6).
@@ -103,6 +103,7 @@ def mujoco_passive(L: np.ndarray, fpmax: float, lmax: float) -> np.ndarray:
 # with the scipy version, so the model ships this one (tests check it is on the optimum).
 PASSIVE_FPMAX = 1.2163
 PASSIVE_LMAX = 2.2239
+PASSIVE_FIT_L = np.linspace(1.0, 1.6, 121)  # the normalised lengths the fit covers
 
 
 def passive_params() -> tuple[float, float]:
@@ -112,9 +113,8 @@ def passive_params() -> tuple[float, float]:
 
 def passive_fit_cost(fpmax: float, lmax: float) -> float:
     """Sum of squared relative errors (floor 0.05) of MuJoCo's passive curve against Thelen's over L in [1, 1.6]."""
-    L = np.linspace(1.0, 1.6, 121)
-    target = thelen_passive(L)
-    return float(np.sum(((mujoco_passive(L, fpmax, lmax) - target) / (target + 0.05)) ** 2))
+    target = thelen_passive(PASSIVE_FIT_L)
+    return float(np.sum(((mujoco_passive(PASSIVE_FIT_L, fpmax, lmax) - target) / (target + 0.05)) ** 2))
 
 
 def length_range(m: Muscle) -> tuple[float, float]:
