@@ -202,6 +202,8 @@ LEARNER_ROWS = (
      ("learner/expo08_ankle_caps/members/[345]",)),
     ("impedance", "+ C51 distributional critic (`agent.critic_type = \"c51\"`, 101 atoms on [-40, 0])",
      ("learner/expo08_c51/members/*",)),
+    ("impedance", "+ goal preview 1, 2, 4, 8 and 16 control steps ahead (`env.obs.preview_steps`; the base: 1, 2, 4)",
+     ("learner/expo08_preview16/members/*",)),
 )
 # The driver with its damping in the actuator (`env.driver.damping = "implicit"`): MJX keeps that
 # damping implicit even while the motor saturates, native MuJoCo does not (summary only).
