@@ -21,8 +21,9 @@ def default_device_count(cpus: int | None, cap: int = MAX_DEFAULT_DEVICES) -> in
     return 1 << (n.bit_length() - 1)
 
 
-def configure_host_devices(count: int | None = None) -> None:
-    """Ask XLA for `count` CPU devices (default: `default_device_count` of the cores, env EXOJAX_HOST_DEVICES).
+def configure_host_devices(count: int | None = None, *, preferred: int | None = None) -> None:
+    """Ask XLA for `count` CPU devices; without it, env EXOJAX_HOST_DEVICES, else `preferred` (a
+    command's own choice), else `default_device_count` of the cores.
 
     A flag the user already set in XLA_FLAGS wins. Has no effect once jax is initialised.
     """
@@ -30,7 +31,8 @@ def configure_host_devices(count: int | None = None) -> None:
     if _FLAG in flags:
         return
     if count is None:
-        raw = os.environ.get("EXOJAX_HOST_DEVICES", str(default_device_count(os.cpu_count())))
+        fallback = preferred if preferred is not None else default_device_count(os.cpu_count())
+        raw = os.environ.get("EXOJAX_HOST_DEVICES", str(fallback))
         try:
             count = int(raw)
         except ValueError:

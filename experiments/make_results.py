@@ -204,7 +204,8 @@ LEARNER_ROWS = (
      ("learner/expo08_c51/members/*",)),
     ("impedance", "+ goal preview 1, 2, 4, 8 and 16 control steps ahead (`env.obs.preview_steps`; the base: 1, 2, 4)",
      ("learner/expo08_preview16/members/*",)),
-    ("impedance", "+ goal preview to 16 steps, the ankle left to the driver (`env.driver.offset_range_deg = [0.5, 0.5, 0]`)",
+    ("impedance", "+ goal preview to 16 steps, the ankle left to the driver "
+     "(`env.driver.offset_range_deg = [0.5, 0.5, 0]`)",
      ("learner/expo08_preview16_ankle0/members/*",)),
 )
 # The driver with its damping in the actuator (`env.driver.damping = "implicit"`): MJX keeps that
