@@ -1,13 +1,14 @@
 """The agent learns a brax env it was not written for: MJX inverted_pendulum (brax 0.14.2).
 
-With the default `Config()` (paper hyperparameters: tau 0.001, sigma 0.3; 3 x 128 networks,
-16 envs x 4 updates) and only the step budget set. A random policy keeps the pole up ~6.5
-steps (the episode return is the steps survived, at most 1000). Measured (seed 0, this
-machine): the return first clears 100 at 64 k env steps, falls back to ~30, and climbs to
-270-460 over 184-200 k steps: DDPG's learning curve on this task is not monotone, so the
-test looks at the last three chunks (24 k env steps) of a 200 k-step run (~100 s).
+With the default `Config()` (TD3 options, tau 0.005, observation normalisation, 3 x 128
+networks, 16 envs x 16 updates) and only the step budget set. A random policy keeps the pole up
+~6.5 steps (the episode return is the steps survived, at most 1000). Measured on this machine
+(`experiments/brax_recipe.py`, docs/results/learner/brax_recipe*.csv): after 50 k env steps the
+deterministic policy balances the pole for all 1000 steps in 5 of 6 seeds, seed 0 among them.
 """
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 from brax.envs import get_environment
@@ -15,18 +16,32 @@ from brax.envs import get_environment
 from exojax.agents import ddpg
 from exojax.agents.wrappers import wrap_for_training
 
-RANDOM_RETURN = 6.5  # measured: uniform random actions, mean episode length over 250+ episodes
+EPISODE = 1000
 
 
-def _pendulum():
-    return wrap_for_training(get_environment("inverted_pendulum", backend="mjx"), episode_length=1000)
+def _deterministic_steps_up(result: ddpg.TrainResult, n_envs: int = 8) -> np.ndarray:
+    env = get_environment("inverted_pendulum", backend="mjx")
+    policy = ddpg.make_policy(result)
+
+    @jax.jit
+    def rollout(keys):
+        def step(carry, _):
+            s, alive = carry
+            s = jax.vmap(env.step)(s, policy(s.obs))
+            alive = alive * (1.0 - s.done)
+            return (s, alive), alive
+
+        _, alive = jax.lax.scan(step, (jax.vmap(env.reset)(keys), jnp.ones(n_envs)), None, length=EPISODE)
+        return alive.sum(axis=0)
+
+    return np.asarray(rollout(jax.random.split(jax.random.key(10_000), n_envs)))
 
 
-# Slow (100-360 s), and its outcome is not stable across CPUs: on some x86 hosts the same seed
-# ends near 2.5 (the run's curve is not monotone, see above), so it stays out of the default run.
+# Slow (60-150 s on 2 cores): a learning curve, kept out of the default run.
 @pytest.mark.slow
-def test_learns_inverted_pendulum_with_default_config():
-    res = ddpg.train(_pendulum(), ddpg.Config(), seed=0, num_env_steps=200_000, iterations_per_chunk=500)
+def test_default_config_balances_inverted_pendulum_within_50k_env_steps():
+    env = wrap_for_training(get_environment("inverted_pendulum", backend="mjx"), episode_length=EPISODE)
+    res = ddpg.train(env, ddpg.Config(), seed=0, num_env_steps=50_000)
     returns = [r["episode/return"] for r in res.metrics if r["episodes"] > 0]
-    assert returns[0] < 2 * RANDOM_RETURN  # the first chunk is mostly warm-up
-    assert np.mean(returns[-3:]) > 10 * RANDOM_RETURN
+    assert returns[0] < 20  # the first chunk is mostly uniform random warm-up actions
+    assert np.all(_deterministic_steps_up(res) == EPISODE)

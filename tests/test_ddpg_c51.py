@@ -20,8 +20,9 @@ from exojax.agents.probes import ProbeEnv
 from exojax.config import ConfigError, from_dict, to_dict
 
 Z5 = dist.support(5, -2.0, 2.0)  # atoms -2 -1 0 1 2, dz = 1
-BASE = ddpg.Config(actor_hidden=(16, 16), critic_hidden=(16, 16), num_envs=4, updates_per_iteration=2, batch_size=16,
-                   buffer_size=64, warmup_steps=8, critic_type="c51", num_atoms=11, v_min=-1.0, v_max=9.0)
+BASE = ddpg.Config.paper(actor_hidden=(16, 16), critic_hidden=(16, 16), num_envs=4, updates_per_iteration=2,
+                         batch_size=16, buffer_size=64, warmup_steps=8,
+                         critic_type="c51", num_atoms=11, v_min=-1.0, v_max=9.0)
 # Every learner option at once, with the C51 critic.
 ALL = BASE.replace(twin_critics=True, target_noise=0.2, policy_delay=2, exploration="ou", normalize_observations=True,
                    n_step=3, layer_norm=True, noise_sigma_range=(0.05, 0.6), weight_decay=0.01,
@@ -294,7 +295,7 @@ def test_sweep_with_c51_equals_members_one_by_one():
 def test_c51_learns_the_probe_value_and_a_point_mass(kind, twin, expected):
     """gamma 0.5: Q = 1 / (1 - 0.5) = 2 through the time limits of "constant", Q = 1 where every step
     terminates. The return is deterministic, so the learned distribution is a point mass on its atom."""
-    cfg = ddpg.Config(actor_hidden=(32, 32), critic_hidden=(32, 32), num_envs=8, updates_per_iteration=8,
+    cfg = ddpg.Config.paper(actor_hidden=(32, 32), critic_hidden=(32, 32), num_envs=8, updates_per_iteration=8,
                       batch_size=64, buffer_size=2048, warmup_steps=0, gamma=0.5, tau=0.05, twin_critics=twin,
                       critic_type="c51", num_atoms=21, v_min=-1.0, v_max=4.0)  # dz 0.25: 1 and 2 are atoms
     res = ddpg.train(ProbeEnv(kind), cfg, seed=0, num_env_steps=8 * 200, iterations_per_chunk=100)
@@ -310,7 +311,7 @@ def test_c51_learns_the_probe_value_and_a_point_mass(kind, twin, expected):
 @pytest.mark.slow  # minutes; the actor loss itself is checked in test_actor_loss_is_minus_critic_1s_expected_value
 def test_c51_actor_finds_the_optimal_action():
     """action_reward: reward -(a - 0.5 obs[0])^2, every step terminates: mu(s) = 0.5 s[0], Q = the reward."""
-    cfg = ddpg.Config(actor_hidden=(64, 64, 64), critic_hidden=(64, 64, 64), num_envs=8, updates_per_iteration=8,
+    cfg = ddpg.Config.paper(actor_hidden=(64, 64, 64), critic_hidden=(64, 64, 64), num_envs=8, updates_per_iteration=8,
                       batch_size=64, buffer_size=4096, warmup_steps=0, gamma=0.5, tau=0.05, noise_sigma=0.5,
                       critic_type="c51", num_atoms=51, v_min=-2.5, v_max=0.5)
     res = ddpg.train(ProbeEnv("action_reward"), cfg, seed=0, num_env_steps=8 * 400, iterations_per_chunk=400)

@@ -19,8 +19,8 @@ from exojax.agents.probes import ProbeEnv
 from exojax.config import ConfigError, from_dict
 from exojax.eval.controllers import _member_params, actor_forward
 
-BASE = ddpg.Config(actor_hidden=(16, 16), critic_hidden=(16, 16), num_envs=4, updates_per_iteration=2, batch_size=16,
-                   buffer_size=64, warmup_steps=8)
+BASE = ddpg.Config.paper(actor_hidden=(16, 16), critic_hidden=(16, 16), num_envs=4, updates_per_iteration=2,
+                         batch_size=16, buffer_size=64, warmup_steps=8)
 # One run length for every scheduled config below: 10 chunks of 4 iterations of 4 envs.
 STEPS = 160
 OPTIONS = {
@@ -132,7 +132,7 @@ def test_nstep_rows_in_the_buffer(length, terminal, expected):
 @pytest.mark.slow
 def test_nstep_learns_the_discounted_return():
     """A time limit never terminates: Q = 1 / (1 - gamma) with n-step targets too."""
-    cfg = ddpg.Config(actor_hidden=(32, 32), critic_hidden=(32, 32), num_envs=8, updates_per_iteration=8,
+    cfg = ddpg.Config.paper(actor_hidden=(32, 32), critic_hidden=(32, 32), num_envs=8, updates_per_iteration=8,
                       batch_size=64, buffer_size=2048, warmup_steps=0, gamma=0.5, tau=0.05, n_step=3)
     res = ddpg.train(ProbeEnv("constant", horizon=4), cfg, seed=0, num_env_steps=8 * 200, iterations_per_chunk=200)
     _, critic = modules(cfg, 1)

@@ -1,5 +1,6 @@
 """Fused train loop: traced once, bitwise reproducible, resume-exact, checkpoints, options, metrics."""
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -13,7 +14,7 @@ from exojax.agents.ddpg.loop import TIMING_KEYS
 from exojax.agents.probes import ProbeEnv
 
 # Every option on, so reproducibility / resume cover TD3, OU noise and normalisation too.
-TD3 = ddpg.Config(actor_hidden=(32, 32, 32), critic_hidden=(32, 32, 32), num_envs=4, updates_per_iteration=2,
+TD3 = ddpg.Config.paper(actor_hidden=(32, 32, 32), critic_hidden=(32, 32, 32), num_envs=4, updates_per_iteration=2,
                   batch_size=32, buffer_size=64, warmup_steps=24, twin_critics=True, target_noise=0.2,
                   policy_delay=2, exploration="ou", normalize_observations=True)
 
@@ -121,7 +122,20 @@ def test_config_validation():
     with pytest.raises(ValueError, match="tau"):
         ddpg.Config(tau=2.0)
     with pytest.raises(ValueError, match="actor_hidden"):
-        ddpg.Config(actor_hidden=())
+        ddpg.Config.paper(actor_hidden=())
     with pytest.raises(ValueError, match="num_envs = 3 must be a multiple"):
         ddpg.init(ProbeEnv("constant"), TD3.replace(num_envs=3), 0)
-    assert math.isclose(ddpg.Config().utd, 4 / 16)
+    assert math.isclose(ddpg.Config().utd, 1.0) and math.isclose(ddpg.Config(updates_per_iteration=4).utd, 4 / 16)
+
+
+def test_default_recipe_and_the_papers_algorithm():
+    """`Config()` is the paper's algorithm plus TD3's three options, TD3's tau and observation
+    normalisation; `Config.paper()` is plain DDPG with the paper's tau and raw observations."""
+    paper, default = ddpg.Config.paper(), ddpg.Config()
+    assert (paper.twin_critics, paper.target_noise, paper.policy_delay, paper.tau, paper.normalize_observations,
+            paper.noise_sigma, paper.actor_lr, paper.critic_lr, paper.gamma) == (False, 0.0, 1, 0.001, False, 0.3,
+                                                                                1e-3, 1e-3, 0.99)
+    changed = {f.name for f in dataclasses.fields(ddpg.Config) if getattr(paper, f.name) != getattr(default, f.name)}
+    assert changed == {"twin_critics", "target_noise", "policy_delay", "tau", "normalize_observations"}
+    assert (default.twin_critics, default.target_noise, default.policy_delay, default.tau) == (True, 0.2, 2, 0.005)
+    assert ddpg.Config.paper(num_envs=8).num_envs == 8 and ddpg.Config.paper(tau=0.01).tau == 0.01

@@ -321,7 +321,8 @@ def _segment_angles_deg(points: np.ndarray) -> np.ndarray:
     phi = lambda v: np.degrees(np.arctan2(v[..., 0], -v[..., 1]))  # noqa: E731  from straight down, forward +
     thigh, shank = phi(points[:, 1] - points[:, 0]), phi(points[:, 2] - points[:, 1])
     foot = phi(points[:, 4] - points[:, 3])  # heel -> toe: horizontal forward (90 deg) at a neutral ankle
-    return np.stack([thigh, thigh - shank, foot - 90.0 - shank], axis=1)
+    wrap = lambda a: (a + 180.0) % 360.0 - 180.0  # noqa: E731  differences of arctan2 angles into [-180, 180)
+    return np.stack([thigh, wrap(thigh - shank), wrap(foot - 90.0 - shank)], axis=1)
 
 
 def test_render_cycle_is_one_protocol_episode_and_its_skeletons_are_the_angles(cycle, full_run: Path):

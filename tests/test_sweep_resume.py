@@ -76,7 +76,7 @@ def test_out_refuses_another_sweep_a_complete_one_and_other_files(tmp_path: Path
     assert f"exojax sweep --resume {other}" in err
     assert cli.main(["sweep", "--config", str(TINY), "--seeds", "0-1", "--set", "agent.tau=0.01",
                      "--out", str(other)]) == 2
-    assert "agent.tau: 0.001 -> 0.01" in capsys.readouterr().err
+    assert "agent.tau: 0.005 -> 0.01" in capsys.readouterr().err
     assert _listing(other) == before
 
     done = _fake_sweep(tmp_path / "done", status="complete")

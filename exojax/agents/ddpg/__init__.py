@@ -1,7 +1,7 @@
 """Pure-JAX DDPG (and TD3 options) for any brax `Env`, fused into one compiled program.
 
 Public API:
-- `Config`: all hyperparameters (paper defaults; see exojax/agents/ddpg/config.py).
+- `Config`: all hyperparameters (`Config()` our recipe, `Config.paper()` the paper's; see config.py).
 - `init(env, config, seed, *, devices=None) -> TrainState` (leading axis = local devices).
 - `make_train_chunk(env, config, iterations, *, devices=None) -> TrainChunk`, a compiled
   `chunk(state) -> (state, metrics)` (input state donated).

@@ -1,9 +1,16 @@
-"""`Config`: every DDPG / TD3 hyperparameter, with the paper's values as defaults.
+"""`Config`: every DDPG / TD3 hyperparameter. `Config()` is the recipe we recommend for a new
+env; `Config.paper()` is the paper's algorithm.
 
 Paper (Rose, Bazzocchi & Nejat 2021): three hidden ReLU layers in actor and critic, tanh actor
-output, Adam 1e-3 for both, gamma 0.99, tau 0.001, Gaussian action noise sigma 0.3. The paper
-gives no widths, batch size, buffer size or warm-up; our choices are documented per field.
-Build from TOML with `exojax.config.from_dict(Config, table)`.
+output, Adam 1e-3 for both, gamma 0.99, tau 0.001, Gaussian action noise sigma 0.3, plain DDPG.
+`Config()` keeps its networks, learning rates, gamma, noise and one update per env step and
+adds TD3's three options (twin critics, target policy smoothing, delayed actor; Fujimoto et al.
+2018) with TD3's tau and observation normalisation, which on the exo env track better than the
+paper's algorithm (docs/results). On brax's MJX inverted_pendulum, 50 k env steps, `Config()`'s
+deterministic policy balances the pole for 1000 steps in 5 of 6 seeds, `Config.paper()`'s in 4
+(`experiments/brax_recipe.py`, docs/results/learner/brax_recipe*.csv). The paper gives no
+widths, batch size, buffer size or warm-up; our choices are documented per field. Build from
+TOML with `exojax.config.from_dict(Config, table)`.
 """
 
 from __future__ import annotations
@@ -28,29 +35,33 @@ class Config:
     # ~30-number observation and 3-6 actions; use (256, 256, 256) on a GPU.
     actor_hidden: tuple[int, ...] = (128, 128, 128)
     critic_hidden: tuple[int, ...] = (128, 128, 128)
-    # Optimisation (paper values).
+    # Optimisation (paper values, but tau: TD3's 0.005, so the targets follow within ~200 updates
+    # instead of the paper's 0.001, ~1,000).
     actor_lr: float = 1e-3
     critic_lr: float = 1e-3
     gamma: float = 0.99
-    tau: float = 0.001
+    tau: float = 0.005
     # Exploration (paper: Gaussian sigma 0.3, then clip to [-1, 1]).
     exploration: Literal["gaussian", "ou"] = "gaussian"
     noise_sigma: float = 0.3
     ou_theta: float = 0.15  # OU mean reversion per unit time (Lillicrap et al. 2016)
     ou_dt: float = 1e-2  # OU time step (the 100 Hz control step)
-    # TD3 options (off = plain DDPG, the paper's method).
-    twin_critics: bool = False
-    target_noise: float = 0.0  # target policy smoothing sigma (TD3: 0.2)
+    # TD3 options (on; off = plain DDPG, the paper's method): they counter DDPG's Q over-estimation.
+    twin_critics: bool = True
+    target_noise: float = 0.2  # target policy smoothing sigma (0 = off)
     target_noise_clip: float = 0.5
-    policy_delay: int = 1  # actor + target update every k critic updates (TD3: 2)
-    # Observation normalisation (running mean / var, frozen within one iteration's updates).
-    normalize_observations: bool = False
+    policy_delay: int = 2  # actor + target update every k critic updates (1 = every update)
+    # Observation normalisation (running mean / var, frozen within one iteration's updates): an
+    # env's observation mixes units whose scales differ by orders of magnitude.
+    normalize_observations: bool = True
     obs_clip: float = 10.0  # clip of the normalised observation (only when normalising)
     # Data collection / replay. Paper: one env, one update per step (UTD 1), 2 M steps.
-    # Default: 16 envs x 4 updates per iteration = UTD 1/4: on a CPU the updates set the
-    # pace (docs/benchmarks.md), so a UTD below 1 buys env throughput at a modest sample cost.
+    # Default: 16 envs x 16 updates per iteration = UTD 1, the paper's ratio: on a new env the
+    # samples are what a short run lacks (brax_recipe.csv: UTD 1/4 balanced the pendulum in 1 of 3
+    # seeds at 50 k env steps). On a CPU the updates set the pace (docs/benchmarks.md), so a
+    # long run buys env throughput with a lower UTD (the exo experiments: 64 envs x 8 updates).
     num_envs: int = 16
-    updates_per_iteration: int = 4
+    updates_per_iteration: int = 16
     batch_size: int = 256
     buffer_size: int = 1_000_000  # paper's 2 M-step run fits half of it; 1 M is DDPG's usual
     warmup_steps: int = 5_000  # env steps (all envs) of uniform random actions, no updates
@@ -160,6 +171,14 @@ class Config:
             raise ValueError(f"v_min must be below v_max (both finite), got v_min = {self.v_min}, v_max = {self.v_max}")
         if self.buffer_size < self.num_envs:
             raise ValueError(f"buffer_size ({self.buffer_size}) must be >= num_envs ({self.num_envs})")
+
+    @classmethod
+    def paper(cls, **changes: object) -> "Config":
+        """The paper's algorithm: plain DDPG, tau 0.001, Gaussian sigma 0.3, raw observations (plus
+        `changes`); where the paper gives no value (widths, envs, batch), the fields' defaults."""
+        base = dict(tau=0.001, noise_sigma=0.3, exploration="gaussian", twin_critics=False, target_noise=0.0,
+                    policy_delay=1, normalize_observations=False)
+        return cls(**{**base, **changes})
 
     @property
     def scheduled(self) -> bool:
