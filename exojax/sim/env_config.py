@@ -391,15 +391,11 @@ class EnvConfig:
         """Physics steps per update of the user's torque."""
         return int(round(self.user.update_dt / self.model.physics_dt))
 
-    def joint_range(self, name: str) -> tuple[float, ...]:
-        """`offset_range_deg` or `torque_range` per joint (hip, knee, ankle)."""
-        value = getattr(self, name)
-        return tuple(float(x) for x in value) if isinstance(value, tuple) else (float(value),) * 3
-
     @property
     def actions_per_joint(self) -> int:
         """Actions per actuated joint: 1 (torque drive) or the driver's 1 or 2."""
         return self.driver.actions_per_joint if self.drive == "impedance" else 1
+
     @property
     def other_side(self) -> Side:
         """The healthy side."""
