@@ -1,9 +1,7 @@
 """The `exojax` command line: one subcommand per module; only the one that runs imports jax.
 
 Each subcommand module exposes `HELP` (one line), `add_arguments(parser)` and
-`run(args) -> int`, and may expose `host_devices(args) -> int | None`, the XLA host-device
-count it prefers (read before jax starts; EXOJAX_HOST_DEVICES overrides it). Modules keep jax
-imports inside `run`, so `exojax --help` is fast.
+`run(args) -> int`. Modules keep jax imports inside `run`, so `exojax --help` is fast.
 """
 
 from __future__ import annotations
@@ -42,19 +40,14 @@ def build_parser() -> argparse.ArgumentParser:
     for name, mod in _available().items():
         p = sub.add_parser(name, help=mod.HELP, description=mod.HELP)
         mod.add_arguments(p)
-        p.set_defaults(_run=mod.run, _host_devices=getattr(mod, "host_devices", None))
+        p.set_defaults(_run=mod.run)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the `exojax` console script."""
+    configure_host_devices()
     args = build_parser().parse_args(argv)
-    try:
-        preferred = args._host_devices(args) if args._host_devices is not None else None
-    except ConfigError as err:
-        print(f"exojax {args.command}: error: {err}", file=sys.stderr)
-        return 2
-    configure_host_devices(preferred=preferred)
     if args.command not in ("data",):
         quiet_mjx_import()
     try:

@@ -21,9 +21,8 @@ def default_device_count(cpus: int | None, cap: int = MAX_DEFAULT_DEVICES) -> in
     return 1 << (n.bit_length() - 1)
 
 
-def configure_host_devices(count: int | None = None, *, preferred: int | None = None) -> None:
-    """Ask XLA for `count` CPU devices; without it, env EXOJAX_HOST_DEVICES, else `preferred` (a
-    command's own choice), else `default_device_count` of the cores.
+def configure_host_devices(count: int | None = None) -> None:
+    """Ask XLA for `count` CPU devices (default: `default_device_count` of the cores, env EXOJAX_HOST_DEVICES).
 
     A flag the user already set in XLA_FLAGS wins. Has no effect once jax is initialised.
     """
@@ -31,8 +30,7 @@ def configure_host_devices(count: int | None = None, *, preferred: int | None = 
     if _FLAG in flags:
         return
     if count is None:
-        fallback = preferred if preferred is not None else default_device_count(os.cpu_count())
-        raw = os.environ.get("EXOJAX_HOST_DEVICES", str(fallback))
+        raw = os.environ.get("EXOJAX_HOST_DEVICES", str(default_device_count(os.cpu_count())))
         try:
             count = int(raw)
         except ValueError:

@@ -32,24 +32,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "e.g. to fit a batch-queue time limit")
 
 
-# One XLA device trains a single run fastest on a CPU: two lock-stepped host devices step the env
-# faster but pay a cross-device gradient mean in every update (docs/benchmarks.md, "One training
-# iteration, part by part": 1.49x the env steps/s on 2 cores).
-TRAIN_DEVICES = 1
-
-
-def host_devices(args: argparse.Namespace) -> int:
-    """The device count to train with: the run folder's own (run.json) when continuing one, else TRAIN_DEVICES."""
-    from exojax.pipeline.runs import read_run_json
-
-    folder = args.resume if args.resume is not None else args.out
-    if folder is not None and (folder / "run.json").is_file():
-        n = read_run_json(folder).get("devices")
-        if n is not None:
-            return int(n)
-    return TRAIN_DEVICES
-
-
 def run(args: argparse.Namespace) -> int:
     """Create or reopen the run folder, lock it, train."""
     from exojax import __version__
