@@ -207,6 +207,8 @@ LEARNER_ROWS = (
     ("impedance", "+ goal preview to 16 steps, the ankle left to the driver "
      "(`env.driver.offset_range_deg = [0.5, 0.5, 0]`)",
      ("learner/expo08_preview16_ankle0/members/*",)),
+    ("impedance", "+ goal preview to 16 steps and action smoothness on the ankle only (temporal 2, spatial 0.5)",
+     ("learner/expo08_preview16_ankle_caps/members/*",)),
 )
 # The driver with its damping in the actuator (`env.driver.damping = "implicit"`): MJX keeps that
 # damping implicit even while the motor saturates, native MuJoCo does not (summary only).
