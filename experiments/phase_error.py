@@ -17,6 +17,7 @@ import argparse
 from pathlib import Path
 
 import numpy as np
+from physics_dt import stage1_protocol  # experiments/ is on sys.path when run as a script
 
 from exojax.devices import configure_host_devices
 
@@ -60,18 +61,13 @@ def main() -> None:
 
     from exojax import gait
     from exojax.eval import controllers as C
-    from exojax.eval.protocol import SCALES, build_protocol, stage_patterns
     from exojax.eval.rollout import run_protocol
     from exojax.eval.tables import write_csv
     from exojax.experiment import load_experiment
     from exojax.sim.env import ExoGaitEnv
 
     base = load_experiment(a.config, ["env.drive=impedance", "env.model.physics_dt=0.001"]).env
-    pats = stage_patterns(1, gait.load_set(base.desired_set))
-    baseline = gait.load_set(base.baseline_set)
-    u = base.user
-    prot = build_protocol(1, pats, baseline, seed=0, kp_range=u.kp_range, kd_range=u.kd_range,
-                          torque_limit_range=u.torque_limit_range, scales=SCALES, repetitions=a.repetitions)
+    pats, baseline, prot = stage1_protocol(base, a.repetitions)
     runs = [("pd", None)] + [tuple(s.split("=", 1)) for s in a.policy]
     rows = []
     for name, folder in runs:

@@ -31,6 +31,20 @@ def diagnostic_args(doc: str, out: str, repetitions: int) -> argparse.Namespace:
     return p.parse_args()
 
 
+def stage1_protocol(env_cfg, repetitions: int) -> tuple:
+    """(Stage 1 patterns, baseline set, protocol) of a driver diagnostic: eval seed 0, the paper's scales,
+    the users drawn from `env_cfg.user`'s ranges."""
+    from exojax import gait
+    from exojax.eval.protocol import SCALES, build_protocol, stage_patterns
+
+    pats = stage_patterns(1, gait.load_set(env_cfg.desired_set))
+    baseline = gait.load_set(env_cfg.baseline_set)
+    u = env_cfg.user
+    prot = build_protocol(1, pats, baseline, seed=0, kp_range=u.kp_range, kd_range=u.kd_range,
+                          torque_limit_range=u.torque_limit_range, scales=SCALES, repetitions=repetitions)
+    return pats, baseline, prot
+
+
 def main() -> None:
     """Evaluate every setting x controller and write one CSV row each."""
     a = diagnostic_args(__doc__, "docs/results/driver/physics_dt.csv", 1)
@@ -38,18 +52,13 @@ def main() -> None:
 
     from exojax import gait
     from exojax.eval import controllers as C
-    from exojax.eval.protocol import SCALES, build_protocol, stage_patterns
     from exojax.eval.rollout import run_protocol
     from exojax.eval.tables import write_csv
     from exojax.experiment import load_experiment
     from exojax.sim.env import ExoGaitEnv
 
     base = load_experiment(a.config, ["env.drive=impedance"]).env
-    pats = stage_patterns(1, gait.load_set(base.desired_set))
-    baseline = gait.load_set(base.baseline_set)
-    u = base.user
-    prot = build_protocol(1, pats, baseline, seed=0, kp_range=u.kp_range, kd_range=u.kd_range,
-                          torque_limit_range=u.torque_limit_range, scales=SCALES, repetitions=a.repetitions)
+    pats, baseline, prot = stage1_protocol(base, a.repetitions)
     rows = []
     for dt, upd in SETTINGS:
         cfg = dataclasses.replace(base, model=dataclasses.replace(base.model, physics_dt=dt),
