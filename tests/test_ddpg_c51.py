@@ -296,8 +296,8 @@ def test_c51_learns_the_probe_value_and_a_point_mass(kind, twin, expected):
     """gamma 0.5: Q = 1 / (1 - 0.5) = 2 through the time limits of "constant", Q = 1 where every step
     terminates. The return is deterministic, so the learned distribution is a point mass on its atom."""
     cfg = ddpg.Config.paper(actor_hidden=(32, 32), critic_hidden=(32, 32), num_envs=8, updates_per_iteration=8,
-                      batch_size=64, buffer_size=2048, warmup_steps=0, gamma=0.5, tau=0.05, twin_critics=twin,
-                      critic_type="c51", num_atoms=21, v_min=-1.0, v_max=4.0)  # dz 0.25: 1 and 2 are atoms
+                            batch_size=64, buffer_size=2048, warmup_steps=0, gamma=0.5, tau=0.05, twin_critics=twin,
+                            critic_type="c51", num_atoms=21, v_min=-1.0, v_max=4.0)  # dz 0.25: 1 and 2 are atoms
     res = ddpg.train(ProbeEnv(kind), cfg, seed=0, num_env_steps=8 * 200, iterations_per_chunk=100)
     _, critic = modules(cfg, 1)
     z = dist.support(cfg.num_atoms, cfg.v_min, cfg.v_max)
@@ -312,8 +312,8 @@ def test_c51_learns_the_probe_value_and_a_point_mass(kind, twin, expected):
 def test_c51_actor_finds_the_optimal_action():
     """action_reward: reward -(a - 0.5 obs[0])^2, every step terminates: mu(s) = 0.5 s[0], Q = the reward."""
     cfg = ddpg.Config.paper(actor_hidden=(64, 64, 64), critic_hidden=(64, 64, 64), num_envs=8, updates_per_iteration=8,
-                      batch_size=64, buffer_size=4096, warmup_steps=0, gamma=0.5, tau=0.05, noise_sigma=0.5,
-                      critic_type="c51", num_atoms=51, v_min=-2.5, v_max=0.5)
+                            batch_size=64, buffer_size=4096, warmup_steps=0, gamma=0.5, tau=0.05, noise_sigma=0.5,
+                            critic_type="c51", num_atoms=51, v_min=-2.5, v_max=0.5)
     res = ddpg.train(ProbeEnv("action_reward"), cfg, seed=0, num_env_steps=8 * 400, iterations_per_chunk=400)
     actor, critic = modules(cfg, 1)
     obs = np.stack([np.linspace(-0.9, 0.9, 7), np.zeros(7)], axis=1).astype(np.float32)

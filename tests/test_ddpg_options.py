@@ -133,7 +133,7 @@ def test_nstep_rows_in_the_buffer(length, terminal, expected):
 def test_nstep_learns_the_discounted_return():
     """A time limit never terminates: Q = 1 / (1 - gamma) with n-step targets too."""
     cfg = ddpg.Config.paper(actor_hidden=(32, 32), critic_hidden=(32, 32), num_envs=8, updates_per_iteration=8,
-                      batch_size=64, buffer_size=2048, warmup_steps=0, gamma=0.5, tau=0.05, n_step=3)
+                            batch_size=64, buffer_size=2048, warmup_steps=0, gamma=0.5, tau=0.05, n_step=3)
     res = ddpg.train(ProbeEnv("constant", horizon=4), cfg, seed=0, num_env_steps=8 * 200, iterations_per_chunk=200)
     _, critic = modules(cfg, 1)
     q = networks.apply_critics(critic, res.params.critic, jnp.zeros((5, 1)), jnp.linspace(-1, 1, 5)[:, None])

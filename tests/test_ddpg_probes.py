@@ -11,7 +11,7 @@ from exojax.agents.ddpg.state import modules
 from exojax.agents.probes import ProbeEnv
 
 SMALL = ddpg.Config.paper(actor_hidden=(64, 64, 64), critic_hidden=(64, 64, 64), num_envs=8, updates_per_iteration=8,
-                    batch_size=64, buffer_size=4096, warmup_steps=0, gamma=0.5, tau=0.05, noise_sigma=0.5)
+                          batch_size=64, buffer_size=4096, warmup_steps=0, gamma=0.5, tau=0.05, noise_sigma=0.5)
 
 
 def _fit(kind: str, iterations: int = 400, config: ddpg.Config = SMALL, **kw):

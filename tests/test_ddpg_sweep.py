@@ -9,7 +9,7 @@ from exojax.agents.ddpg.loop import TIMING_KEYS
 from exojax.agents.probes import ProbeEnv
 
 CFG = ddpg.Config.paper(actor_hidden=(32, 32, 32), critic_hidden=(32, 32, 32), num_envs=4, updates_per_iteration=2,
-                  batch_size=32, buffer_size=256, warmup_steps=8)
+                        batch_size=32, buffer_size=256, warmup_steps=8)
 SEEDS = [0, 1, 2]
 HP = {"actor_lr": [1e-3, 3e-4, 1e-3], "tau": [0.01, 0.005, 0.02], "noise_sigma": [0.3, 0.1, 0.5],
       "gamma": [0.9, 0.99, 0.5], "critic_lr": [1e-3, 1e-3, 3e-3]}

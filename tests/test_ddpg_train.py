@@ -15,8 +15,8 @@ from exojax.agents.probes import ProbeEnv
 
 # Every option on, so reproducibility / resume cover TD3, OU noise and normalisation too.
 TD3 = ddpg.Config.paper(actor_hidden=(32, 32, 32), critic_hidden=(32, 32, 32), num_envs=4, updates_per_iteration=2,
-                  batch_size=32, buffer_size=64, warmup_steps=24, twin_critics=True, target_noise=0.2,
-                  policy_delay=2, exploration="ou", normalize_observations=True)
+                        batch_size=32, buffer_size=64, warmup_steps=24, twin_critics=True, target_noise=0.2,
+                        policy_delay=2, exploration="ou", normalize_observations=True)
 
 
 def _leaves_equal(a, b) -> bool:

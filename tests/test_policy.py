@@ -13,7 +13,7 @@ from exojax.agents import ddpg
 from exojax.agents.probes import ProbeEnv
 
 CFG = ddpg.Config.paper(actor_hidden=(32, 24, 16), critic_hidden=(16, 16, 16), num_envs=4, updates_per_iteration=1,
-                  batch_size=16, buffer_size=64, warmup_steps=0, normalize_observations=True)
+                        batch_size=16, buffer_size=64, warmup_steps=0, normalize_observations=True)
 
 
 @pytest.fixture(scope="module")

@@ -99,8 +99,8 @@ def bench_one(env: Any, width: int, batch: int, envs: int, devices: list, iterat
     n_dev = len(devices)
     num_envs = max(envs, n_dev)
     cfg = ddpg.Config.paper(actor_hidden=(width,) * layers, critic_hidden=(width,) * layers, num_envs=num_envs,
-                      updates_per_iteration=1, batch_size=batch, buffer_size=100_000 // n_dev * n_dev,
-                      warmup_steps=0, **ALGOS[algo])
+                            updates_per_iteration=1, batch_size=batch, buffer_size=100_000 // n_dev * n_dev,
+                            warmup_steps=0, **ALGOS[algo])
     chunk = ddpg.make_train_chunk(env, cfg, iterations, devices=devices)
     state = ddpg.init(env, cfg, 0, devices=devices)
     jax.block_until_ready(state)
