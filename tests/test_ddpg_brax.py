@@ -7,8 +7,9 @@ networks, 16 envs x 16 updates) and only the step budget set. A random policy ke
 deterministic policy balances the pole for all 1000 steps in 5 of 6 seeds, seed 0 among them.
 """
 
-import jax
-import jax.numpy as jnp
+import importlib.util
+from pathlib import Path
+
 import numpy as np
 import pytest
 from brax.envs import get_environment
@@ -16,32 +17,25 @@ from brax.envs import get_environment
 from exojax.agents import ddpg
 from exojax.agents.wrappers import wrap_for_training
 
-EPISODE = 1000
+RECIPE = Path(__file__).resolve().parents[1] / "experiments" / "brax_recipe.py"
 
 
-def _deterministic_steps_up(result: ddpg.TrainResult, n_envs: int = 8) -> np.ndarray:
-    env = get_environment("inverted_pendulum", backend="mjx")
-    policy = ddpg.make_policy(result)
-
-    @jax.jit
-    def rollout(keys):
-        def step(carry, _):
-            s, alive = carry
-            s = jax.vmap(env.step)(s, policy(s.obs))
-            alive = alive * (1.0 - s.done)
-            return (s, alive), alive
-
-        _, alive = jax.lax.scan(step, (jax.vmap(env.reset)(keys), jnp.ones(n_envs)), None, length=EPISODE)
-        return alive.sum(axis=0)
-
-    return np.asarray(rollout(jax.random.split(jax.random.key(10_000), n_envs)))
+def _recipe_script():
+    """experiments/brax_recipe.py, whose deterministic evaluation made the committed table."""
+    spec = importlib.util.spec_from_file_location("brax_recipe", RECIPE)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 # Slow (60-150 s on 2 cores): a learning curve, kept out of the default run.
 @pytest.mark.slow
 def test_default_config_balances_inverted_pendulum_within_50k_env_steps():
-    env = wrap_for_training(get_environment("inverted_pendulum", backend="mjx"), episode_length=EPISODE)
+    recipe = _recipe_script()
+    env = wrap_for_training(get_environment("inverted_pendulum", backend="mjx"), episode_length=recipe.EPISODE)
     res = ddpg.train(env, ddpg.Config(), seed=0, num_env_steps=50_000)
     returns = [r["episode/return"] for r in res.metrics if r["episodes"] > 0]
     assert returns[0] < 20  # the first chunk is mostly uniform random warm-up actions
-    assert np.all(_deterministic_steps_up(res) == EPISODE)
+    steps_up = recipe.deterministic_return(get_environment("inverted_pendulum", backend="mjx"), res.params, res.config,
+                                           seed=0)
+    assert np.all(steps_up == recipe.EPISODE)
