@@ -25,6 +25,7 @@ COMMANDS: dict[str, str] = {
     "export": "exojax.pipeline.export",
     "sweep": "exojax.pipeline.sweep",
     "ensemble": "exojax.pipeline.ensemble",
+    "finetune": "exojax.pipeline.finetune",
 }
 
 

@@ -14,6 +14,7 @@ File layout (see experiments/*.toml):
     [agent] ...                                                 (exojax.agents.ddpg.Config)
     [train] ...                                                 (TrainConfig below)
     [eval] ...                                                  (EvalConfig below)
+    [finetune] ...                                              (exojax.agents.apg.Config)
 
 Importing this module does not import jax (the agent and env are imported on use).
 """
@@ -144,6 +145,16 @@ def _agent_config_type() -> type:
     return Config
 
 
+def _finetune_config_type() -> type:
+    from exojax.agents.apg.config import Config
+
+    return Config
+
+
+def _default_finetune() -> Any:
+    return _finetune_config_type()()
+
+
 def _default_env() -> Any:
     return _env_config_type()()
 
@@ -165,6 +176,8 @@ class ExperimentConfig:
     agent: Any = dataclasses.field(default_factory=_default_agent)  # exojax.agents.ddpg.Config
     train: TrainConfig = TrainConfig()
     eval: EvalConfig = EvalConfig()
+    # `exojax finetune`: gradient fine-tuning of the trained policy (exojax.agents.apg.Config).
+    finetune: Any = dataclasses.field(default_factory=_default_finetune)
 
     def __post_init__(self) -> None:
         if self.config_version != CONFIG_VERSION:
@@ -186,7 +199,8 @@ class ExperimentConfig:
 
 def _field_types() -> dict[str, type]:
     # Resolved lazily: EnvConfig / ddpg.Config live in modules that import numpy / mujoco.
-    return {"env": _env_config_type(), "agent": _agent_config_type(), "train": TrainConfig, "eval": EvalConfig}
+    return {"env": _env_config_type(), "agent": _agent_config_type(), "train": TrainConfig, "eval": EvalConfig,
+            "finetune": _finetune_config_type()}
 
 
 def experiment_from_dict(data: dict[str, Any], *, source: str = "config") -> ExperimentConfig:

@@ -1,0 +1,42 @@
+"""`Config`: the hyperparameters of gradient fine-tuning through the simulator (`exojax.agents.apg`)."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Literal
+
+
+@dataclasses.dataclass(frozen=True)
+class Config:
+    """Analytic-policy-gradient fine-tuning of a trained actor (frozen; validated on construction).
+
+    Each update rolls `num_envs` envs `horizon` control steps with the current actor from where
+    the last update left them, and differentiates the mean per-step loss through the physics.
+    A trained actor is already close: a small learning rate and a clipped gradient keep the
+    fine-tune a correction rather than a restart.
+    """
+
+    horizon: int = 16  # control steps differentiated through per update (short: long ones explode)
+    num_envs: int = 32  # envs per update (split over the devices)
+    num_updates: int = 300
+    learning_rate: float = 3e-5  # Adam
+    max_grad_norm: float = 1.0  # global-norm clip of each update's gradient
+    # "mae": mean absolute tracking error, degrees (what the protocol reports);
+    # "reward": minus the env's reward (the paper's tracking-plus-band loss).
+    loss: Literal["mae", "reward"] = "mae"
+    # jax.checkpoint on each control step: the backward pass recomputes a step's physics instead
+    # of keeping every substep's residuals (memory ~ horizon, not horizon x substeps).
+    remat: bool = True
+    chunk_updates: int = 10  # updates per compiled chunk (one progress / metrics row each)
+
+    def __post_init__(self) -> None:
+        for name in ("horizon", "num_envs", "num_updates", "chunk_updates"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ValueError(f"finetune.{name} = {v!r}: must be an integer >= 1")
+        if not self.learning_rate > 0:
+            raise ValueError(f"finetune.learning_rate = {self.learning_rate}: must be > 0")
+        if not self.max_grad_norm > 0:
+            raise ValueError(f"finetune.max_grad_norm = {self.max_grad_norm}: must be > 0")
+        if self.loss not in ("mae", "reward"):
+            raise ValueError(f"finetune.loss = {self.loss!r}: must be mae or reward")

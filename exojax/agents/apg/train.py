@@ -1,0 +1,189 @@
+"""The fine-tuning program: `init`, `make_chunk` (updates fused under lax.scan, pmapped), `gradient_stats`.
+
+The actor is any `apply_fn(params, obs) -> action`; the env any brax `Env` whose step is
+differentiable (MJX is JAX). One update, on every device:
+
+    start = stop_gradient(env states)            # where the last update ended
+    loss  = mean over envs and H steps of loss_fn(state after the step)
+    grads = pmean over devices of d loss / d params, clipped to max_grad_norm, Adam step
+    env states <- the rollout's end states       # finished episodes reset (AutoResetWrapper)
+
+A gradient that is not finite leaves params and optimiser untouched; the update is counted in
+the metrics (`skipped`), never hidden.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import optax
+from flax import struct
+
+from exojax.agents.apg.config import Config
+from exojax.agents.wrappers import AutoResetWrapper, has_autoreset
+
+AXIS = "devices"
+ApplyFn = Callable[[Any, jax.Array], jax.Array]
+# loss_fn(state after a step) -> (per-step loss, {name: per-step metric})
+LossFn = Callable[[Any], tuple[jax.Array, dict[str, jax.Array]]]
+
+
+@struct.dataclass
+class State:
+    """Fine-tuning state; every leaf has a leading axis of local devices (params identical on each)."""
+
+    params: Any
+    opt_state: Any
+    env_state: Any  # (devices, envs per device, ...)
+    iteration: jax.Array  # updates done
+
+
+def optimizer(config: Config) -> optax.GradientTransformation:
+    """Global-norm clip, then Adam."""
+    return optax.chain(optax.clip_by_global_norm(config.max_grad_norm), optax.adam(config.learning_rate))
+
+
+def _prepare(env: Any) -> Any:
+    return env if has_autoreset(env) else AutoResetWrapper(env)
+
+
+def _split(config: Config, n_dev: int) -> int:
+    if config.num_envs % n_dev:
+        raise ValueError(f"finetune.num_envs = {config.num_envs} must be a multiple of the device count {n_dev}")
+    return config.num_envs // n_dev
+
+
+def spread(env: Any, apply_fn: ApplyFn, params: Any, states: Any, key: jax.Array, max_steps: int) -> Any:
+    """Step each env a random 0..max_steps-1 control steps with the actor, so the batch covers the cycle."""
+    n = jax.tree_util.tree_leaves(states)[0].shape[0]
+    target = jax.random.randint(key, (n,), 0, max_steps)
+
+    def body(s, t):
+        s1 = jax.vmap(env.step)(s, jax.vmap(apply_fn, in_axes=(None, 0))(params, s.obs))
+        go = t < target
+        pick = lambda a, b: jnp.where(go.reshape((n,) + (1,) * (a.ndim - 1)), a, b)  # noqa: E731
+        return jax.tree_util.tree_map(pick, s1, s), None
+
+    states, _ = jax.lax.scan(body, states, jnp.arange(max_steps))
+    return states
+
+
+def init(env: Any, apply_fn: ApplyFn, params: Any, config: Config, *, seed: int, spread_steps: int,
+         devices: list[Any] | None = None) -> State:
+    """Replicate params, build the Adam state and `num_envs` env states spread over `spread_steps` steps."""
+    env = _prepare(env)
+    devs = jax.local_devices() if devices is None else list(devices)
+    per = _split(config, len(devs))
+    root = jax.random.PRNGKey(seed)
+
+    def one(dev_index):
+        k_reset, k_spread = jax.random.split(jax.random.fold_in(root, dev_index))
+        states = jax.vmap(env.reset)(jax.random.split(k_reset, per))
+        states = spread(env, apply_fn, params, states, k_spread, spread_steps)
+        return State(params=params, opt_state=optimizer(config).init(params), env_state=states,
+                     iteration=jnp.zeros((), jnp.int32))
+
+    return jax.pmap(one, axis_name=AXIS, devices=devs)(jnp.arange(len(devs)))
+
+
+def rollout_loss(env: Any, apply_fn: ApplyFn, loss_fn: LossFn, params: Any, state: Any, horizon: int,
+                 remat: bool) -> tuple[jax.Array, tuple[Any, dict[str, jax.Array]]]:
+    """Mean per-step loss of one env over `horizon` steps from `state` (held constant), its end state and
+    metrics."""
+    step = jax.checkpoint(env.step) if remat else env.step
+
+    def body(s, _):
+        s1 = step(s, apply_fn(params, s.obs))
+        loss, aux = loss_fn(s1)
+        return s1, (loss, aux)
+
+    end, (losses, aux) = jax.lax.scan(body, jax.lax.stop_gradient(state), None, length=horizon)
+    return losses.mean(), (end, {k: v.mean() for k, v in aux.items()})
+
+
+def _update(env: Any, apply_fn: ApplyFn, loss_fn: LossFn, config: Config):
+    opt = optimizer(config)
+
+    def batch_loss(params, states):
+        losses, (ends, aux) = jax.vmap(
+            lambda s: rollout_loss(env, apply_fn, loss_fn, params, s, config.horizon, config.remat))(states)
+        return losses.mean(), (ends, {k: v.mean() for k, v in aux.items()})
+
+    def update(st: State, _):
+        (loss, (ends, aux)), grads = jax.value_and_grad(batch_loss, has_aux=True)(st.params, st.env_state)
+        grads = jax.lax.pmean(grads, AXIS)
+        norm = optax.tree.norm(grads)
+        finite = jnp.isfinite(norm)
+        updates, opt_state = opt.update(grads, st.opt_state, st.params)
+        params = optax.apply_updates(st.params, updates)
+        keep = lambda new, old: jnp.where(finite, new, old)  # noqa: E731
+        params = jax.tree_util.tree_map(keep, params, st.params)
+        opt_state = jax.tree_util.tree_map(keep, opt_state, st.opt_state)
+        metrics = {"loss": jax.lax.pmean(loss, AXIS), "grad_norm": norm, "skipped": 1.0 - finite.astype(jnp.float32),
+                   **{k: jax.lax.pmean(v, AXIS) for k, v in aux.items()}}
+        return State(params=params, opt_state=opt_state, env_state=ends, iteration=st.iteration + 1), metrics
+
+    return update
+
+
+def make_chunk(env: Any, apply_fn: ApplyFn, loss_fn: LossFn, config: Config, updates: int, *,
+               devices: list[Any] | None = None) -> Callable[[State], tuple[State, dict[str, jax.Array]]]:
+    """Compiled `chunk(state) -> (state, metrics)` of `updates` updates (metrics: means over the chunk,
+    `skipped` summed; the input state is donated)."""
+    env = _prepare(env)
+    update = _update(env, apply_fn, loss_fn, config)
+
+    def chunk(st: State):
+        st, m = jax.lax.scan(update, st, None, length=updates)
+        out = {k: v.mean() for k, v in m.items()}
+        out["skipped"] = m["skipped"].sum()
+        out["grad_norm_max"] = m["grad_norm"].max()
+        return st, out
+
+    devs = jax.local_devices() if devices is None else list(devices)
+    return jax.pmap(chunk, axis_name=AXIS, devices=devs, donate_argnums=0)
+
+
+def gradient_stats(env: Any, apply_fn: ApplyFn, loss_fn: LossFn, params: Any, states: Any,
+                   horizons: tuple[int, ...], remat: bool = True) -> dict[str, jax.Array]:
+    """Per-env gradients from each of `states` (one device, batched) at every horizon: their health.
+
+    One rollout of max(horizons) steps per env and one backward pass per horizon (the gradient of
+    the mean loss over the first h steps is the rollout's vjp with weights 1/h on those steps), so
+    all horizons share one compiled program. Per horizon (arrays over `horizons`):
+    nan_share: envs whose gradient is not finite; norm_median / norm_max: of the finite ones;
+    snr: |mean g|^2 / (mean |g_i - mean g|^2 / n), how far the batch mean stands above its own
+    sampling noise (>> 1: a usable descent direction at this batch size); loss: the mean loss.
+    """
+    env = _prepare(env)
+    h_max = max(horizons)
+    step = jax.checkpoint(env.step) if remat else env.step
+    weights = jnp.stack([jnp.where(jnp.arange(h_max) < h, 1.0 / h, 0.0) for h in horizons])
+
+    def per_step_losses(p, s):
+        def body(st, _):
+            s1 = step(st, apply_fn(p, st.obs))
+            return s1, loss_fn(s1)[0]
+
+        return jax.lax.scan(body, jax.lax.stop_gradient(s), None, length=h_max)[1]
+
+    def one(s):
+        losses, vjp = jax.vjp(lambda p: per_step_losses(p, s), params)
+        g = jax.vmap(lambda w: vjp(w)[0])(weights)
+        flat = jnp.concatenate([x.reshape(len(horizons), -1) for x in jax.tree_util.tree_leaves(g)], axis=1)
+        return weights @ losses, flat
+
+    losses, g = jax.vmap(one)(states)  # (envs, H), (envs, H, P)
+    norms = jnp.linalg.norm(g, axis=2)
+    ok = jnp.isfinite(norms)
+    n_ok = jnp.maximum(ok.sum(0), 1)
+    g_ok = jnp.where(ok[..., None], g, 0.0)
+    mean = g_ok.sum(0) / n_ok[:, None]
+    var = jnp.where(ok, jnp.sum((g_ok - mean[None]) ** 2, axis=2), 0.0).sum(0) / n_ok
+    finite_norms = jnp.where(ok, norms, jnp.nan)
+    return {"nan_share": 1.0 - ok.mean(0), "norm_median": jnp.nanmedian(finite_norms, axis=0),
+            "norm_max": jnp.nanmax(finite_norms, axis=0), "snr": jnp.sum(mean ** 2, axis=1) / (var / n_ok),
+            "loss": jnp.nanmean(jnp.where(ok, losses, jnp.nan), axis=0)}
