@@ -210,6 +210,13 @@ LEARNER_ROWS = (
     ("impedance", "+ goal preview to 16 steps and action smoothness on the ankle only (temporal 2, spatial 0.5)",
      ("learner/expo08_preview16_ankle_caps/members/*",)),
 )
+# Gradient fine-tuning (`exojax finetune`, docs/results/finetune/) of the preview-16 members (summary only).
+FINETUNE_ROWS = (
+    ("impedance", "DDPG, expo 0.8, goal preview to 16 steps (the source policies)",
+     ("learner/expo08_preview16/members/*",)),
+    ("impedance", "the same policies fine-tuned by gradients through MJX (`exojax finetune`)",
+     ("finetune/members/*",)),
+)
 # The driver with its damping in the actuator (`env.driver.damping = "implicit"`): MJX keeps that
 # damping implicit even while the motor saturates, native MuJoCo does not (summary only).
 IMPLICIT_ROWS = (
@@ -339,6 +346,10 @@ def build() -> str:
         out += ["Learner options on the driver (expo 0.8 offsets, 1 ms physics steps, 300 k env steps, seeds 0-2 "
                 "as one sweep each; `docs/results/learner/`):", ""] + learner + [""] + sweep_time_lines(LEARNER_ROWS)
         out += [""]
+    tuned = drive_table(FINETUNE_ROWS, paper=False)
+    if tuned and _seed_folders(FINETUNE_ROWS[1][2]):
+        out += ["Gradient fine-tuning of the best driver policies (`exojax finetune`: backpropagation through "
+                "short MJX rollouts, the policy's own env; `docs/results/finetune/`):", ""] + tuned + [""]
     implicit = drive_table(IMPLICIT_ROWS, paper=False)
     if implicit:
         out += ["The driver with its damping inside the exo actuator (`env.driver.damping = \"implicit\"`, "

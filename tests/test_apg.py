@@ -52,6 +52,16 @@ def square_loss(state):
     return state.obs[0] ** 2, {"x": state.obs[0]}
 
 
+def two_squares(state):  # gradients of one sign: x^2 and 4 x^2
+    x = state.obs[0]
+    return jnp.stack([x ** 2, 4 * x ** 2]), {}
+
+
+def opposed(state):  # x^2 pulls x to 0, (x - 10)^2 to 10: opposite gradients
+    x = state.obs[0]
+    return jnp.stack([x ** 2, (x - 10) ** 2]), {}
+
+
 def sqrt_loss(state):  # not finite once x < 0
     return jnp.sqrt(state.obs[0]), {"x": state.obs[0]}
 
@@ -131,6 +141,36 @@ def test_gradient_stats_match_the_per_env_hand_gradients():
         assert stats["nan_share"][i] == 0
     np.testing.assert_allclose(stats["loss"][1], np.mean((((1 + w) * x0) ** 2 + ((1 + w) ** 2 * x0) ** 2) / 2),
                                rtol=1e-5)
+
+
+def test_pareto_takes_the_smaller_of_aligned_gradients_and_stops_between_opposed_ones():
+    w = -0.5
+    pareto = dataclasses.replace(CONFIG, combine="pareto")
+    state = start(w, pareto)
+    x0 = np.asarray(state.env_state.obs).reshape(-1).astype(np.float64)
+    _, m = apg.make_chunk(Line(), apply_fn, two_squares, pareto, 1)(state)
+    m = jax.device_get(m)
+    # gradients g and 4 g: the min-norm point of their hull is g itself (weights 1, 0)
+    np.testing.assert_allclose(m["grad_norm"][0], abs(hand_gradient(w, x0).mean()), rtol=1e-4)
+    np.testing.assert_allclose([m["weight_0"][0], m["weight_1"][0]], [1.0, 0.0], atol=1e-4)
+    _, m = apg.make_chunk(Line(), apply_fn, opposed, pareto, 1)(start(w, pareto))
+    m = jax.device_get(m)
+    # opposite gradients: 0 is in their hull (no direction lowers both), at weights |g2|, |g1| over their sum
+    g1 = hand_gradient(w, x0).mean()
+    x1, x2 = (1 + w) * x0, (1 + w) ** 2 * x0
+    g2 = ((x1 - 10) * x0 + (x2 - 10) * 2 * (1 + w) * x0).mean()
+    assert g1 > 0 > g2
+    assert m["grad_norm"][0] < 1e-3 * g1
+    np.testing.assert_allclose([m["weight_0"][0], m["weight_1"][0]], np.array([-g2, g1]) / (g1 - g2), atol=1e-3)
+
+
+def test_simplex_projection_by_hand():
+    for v, want in (([0.5, 0.5, 0.5], [1 / 3] * 3), ([2.0, 0.0, -1.0], [1.0, 0.0, 0.0]),
+                    ([0.6, 0.6, -1.0], [0.5, 0.5, 0.0]), ([0.2, 0.3, 0.5], [0.2, 0.3, 0.5])):
+        np.testing.assert_allclose(apg.simplex_projection(jnp.asarray(v)), want, atol=1e-6)
+    gram = jnp.asarray([[1.0, -2.0], [-2.0, 4.0]])  # 1-D gradients g1 = 1, g2 = -2: |w1 g1 + w2 g2|^2
+    w = apg.min_norm_weights(gram)
+    np.testing.assert_allclose(w, [2 / 3, 1 / 3], atol=1e-4)  # 2/3 * 1 - 1/3 * 2 = 0
 
 
 def test_bad_config_values_name_the_key():

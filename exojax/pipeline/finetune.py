@@ -89,7 +89,8 @@ def differentiable_env(env_cfg: Any, **model_changes: Any) -> Any:
 
 
 def loss_fn_of(env: Any, kind: str):
-    """Per-step loss of the exo env: weighted mean absolute error in degrees ("mae") or minus the reward."""
+    """Per-step objectives of the exo env: each tracked joint's weighted absolute error in degrees ("mae"; they sum
+    to the weighted mean) or minus the reward."""
     import jax.numpy as jnp
 
     names = [f"abs_err_{n}_deg" for n in env.tracked_names]
@@ -97,8 +98,7 @@ def loss_fn_of(env: Any, kind: str):
 
     def loss_fn(state):
         err = jnp.stack([state.metrics[n] for n in names])
-        mae = jnp.sum(w * err) / jnp.sum(w)
-        loss = mae if kind == "mae" else -state.reward
+        loss = w * err / jnp.sum(w) if kind == "mae" else -state.reward
         return loss, {"mae_mean_deg": err.mean()}
 
     return loss_fn
@@ -172,7 +172,7 @@ def finetune_run(run_dir: Path, out: Path, overrides: list[str], *, progress: bo
         row = {k: float(v) for k, v in row.items()} | {"updates": tick.done_iters, "wall_s": tick.wall_s,
                                                        "updates_per_s": tick.iterations / tick.wall_s}
         rows.append(row)
-        runs.append_csv(out / "finetune.csv", row, COLUMNS)
+        runs.append_csv(out / "finetune.csv", row, COLUMNS + tuple(sorted(k for k in row if k.startswith("weight_"))))
         if progress:
             print(f"finetune: updates {tick.done_iters:>5d}/{ft.num_updates}  loss {row['loss']:.4f}  "
                   f"grad norm {row['grad_norm']:.3g}  skipped {int(row['skipped'])}  "

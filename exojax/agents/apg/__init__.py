@@ -5,7 +5,7 @@ brax's APG), from states on the actor's own trajectories; for any brax `Env` who
 can differentiate (MJX's is, with a one-iteration constraint solver).
 
 Public API:
-- `Config`: horizon, envs, updates, learning rate, gradient clip, loss (config.py).
+- `Config`: horizon, envs, updates, learning rate, gradient clip, loss, how objectives combine (config.py).
 - `init(env, apply_fn, params, config, *, seed, spread_steps) -> State` (leading axis = local devices).
 - `make_chunk(env, apply_fn, loss_fn, config, updates) -> chunk(state) -> (state, metrics)`;
   run it with `exojax.agents.ddpg.run_chunks`, the one host loop.
@@ -14,6 +14,8 @@ Public API:
 """
 
 from exojax.agents.apg.config import Config
-from exojax.agents.apg.train import AXIS, State, gradient_stats, init, make_chunk, optimizer, rollout_loss, spread
+from exojax.agents.apg.train import (AXIS, State, gradient_stats, init, make_chunk, min_norm_weights, optimizer,
+                                    rollout_loss, simplex_projection, spread)
 
-__all__ = ["Config", "State", "AXIS", "init", "make_chunk", "gradient_stats", "optimizer", "rollout_loss", "spread"]
+__all__ = ["Config", "State", "AXIS", "init", "make_chunk", "gradient_stats", "optimizer", "rollout_loss", "spread",
+           "simplex_projection", "min_norm_weights"]

@@ -24,6 +24,10 @@ class Config:
     # "mae": mean absolute tracking error, degrees (what the protocol reports);
     # "reward": minus the env's reward (the paper's tracking-plus-band loss).
     loss: Literal["mae", "reward"] = "mae"
+    # How the objectives (with "mae": one per tracked joint) make one gradient: "sum" descends their
+    # sum, which may trade one joint against another; "pareto" takes the min-norm point of the
+    # convex hull of their gradients (MGDA), a direction that to first order lowers every joint.
+    combine: Literal["sum", "pareto"] = "sum"
     # jax.checkpoint on each control step: the backward pass recomputes a step's physics instead
     # of keeping every substep's residuals (memory ~ horizon, not horizon x substeps).
     remat: bool = True
@@ -38,5 +42,7 @@ class Config:
             raise ValueError(f"finetune.learning_rate = {self.learning_rate}: must be > 0")
         if not self.max_grad_norm > 0:
             raise ValueError(f"finetune.max_grad_norm = {self.max_grad_norm}: must be > 0")
+        if self.combine not in ("sum", "pareto"):
+            raise ValueError(f"finetune.combine = {self.combine!r}: must be sum or pareto")
         if self.loss not in ("mae", "reward"):
             raise ValueError(f"finetune.loss = {self.loss!r}: must be mae or reward")

@@ -27,7 +27,7 @@ from exojax.agents.wrappers import AutoResetWrapper, has_autoreset
 
 AXIS = "devices"
 ApplyFn = Callable[[Any, jax.Array], jax.Array]
-# loss_fn(state after a step) -> (per-step loss, {name: per-step metric})
+# loss_fn(state after a step) -> (per-step objectives, shape (k,) or scalar, {name: per-step metric})
 LossFn = Callable[[Any], tuple[jax.Array, dict[str, jax.Array]]]
 
 
@@ -91,30 +91,61 @@ def init(env: Any, apply_fn: ApplyFn, params: Any, config: Config, *, seed: int,
 
 def rollout_loss(env: Any, apply_fn: ApplyFn, loss_fn: LossFn, params: Any, state: Any, horizon: int,
                  remat: bool) -> tuple[jax.Array, tuple[Any, dict[str, jax.Array]]]:
-    """Mean per-step loss of one env over `horizon` steps from `state` (held constant), its end state and
-    metrics."""
+    """Per-objective mean loss (k,) of one env over `horizon` steps from `state` (held constant), its end state
+    and metrics."""
     step = jax.checkpoint(env.step) if remat else env.step
 
     def body(s, _):
         s1 = step(s, apply_fn(params, s.obs))
         loss, aux = loss_fn(s1)
-        return s1, (loss, aux)
+        return s1, (jnp.atleast_1d(loss), aux)
 
     end, (losses, aux) = jax.lax.scan(body, jax.lax.stop_gradient(state), None, length=horizon)
-    return losses.mean(), (end, {k: v.mean() for k, v in aux.items()})
+    return losses.mean(0), (end, {k: v.mean() for k, v in aux.items()})
+
+
+def simplex_projection(v: jax.Array) -> jax.Array:
+    """The Euclidean projection of `v` onto the probability simplex (Duchi et al. 2008)."""
+    u = jnp.sort(v)[::-1]
+    css = jnp.cumsum(u)
+    j = jnp.arange(1, v.shape[0] + 1)
+    rho = jnp.max(jnp.where(u - (css - 1) / j > 0, j, 0))
+    theta = (css[rho - 1] - 1) / rho
+    return jnp.maximum(v - theta, 0.0)
+
+
+def min_norm_weights(gram: jax.Array, iterations: int = 100) -> jax.Array:
+    """Weights w on the simplex minimising |sum_j w_j g_j|^2 = w' gram w (projected gradient descent)."""
+    k = gram.shape[0]
+    lr = 1.0 / jnp.maximum(jnp.trace(gram), 1e-30)
+
+    def body(_, w):
+        return simplex_projection(w - lr * (gram @ w))
+
+    return jax.lax.fori_loop(0, iterations, body, jnp.full((k,), 1.0 / k))
 
 
 def _update(env: Any, apply_fn: ApplyFn, loss_fn: LossFn, config: Config):
     opt = optimizer(config)
 
-    def batch_loss(params, states):
+    def batch_objectives(params, states):
         losses, (ends, aux) = jax.vmap(
             lambda s: rollout_loss(env, apply_fn, loss_fn, params, s, config.horizon, config.remat))(states)
-        return losses.mean(), (ends, {k: v.mean() for k, v in aux.items()})
+        return losses.mean(0), (ends, {k: v.mean() for k, v in aux.items()})
 
     def update(st: State, _):
-        (loss, (ends, aux)), grads = jax.value_and_grad(batch_loss, has_aux=True)(st.params, st.env_state)
-        grads = jax.lax.pmean(grads, AXIS)
+        objectives, vjp, (ends, aux) = jax.vjp(lambda p: batch_objectives(p, st.env_state), st.params, has_aux=True)
+        k = objectives.shape[0]
+        extra = {}
+        if config.combine == "sum" or k == 1:
+            grads = jax.lax.pmean(vjp(jnp.ones((k,)))[0], AXIS)
+        else:  # one gradient per objective, then the common descent direction
+            per = jax.lax.pmean(jax.vmap(lambda e: vjp(e)[0])(jnp.eye(k)), AXIS)
+            flat = jnp.concatenate([x.reshape(k, -1) for x in jax.tree_util.tree_leaves(per)], axis=1)
+            w = min_norm_weights(flat @ flat.T)
+            grads = jax.tree_util.tree_map(lambda g: jnp.tensordot(w, g, axes=1), per)
+            extra = {f"weight_{j}": w[j] for j in range(k)}
+        loss = objectives.sum()
         norm = optax.tree.norm(grads)
         finite = jnp.isfinite(norm)
         updates, opt_state = opt.update(grads, st.opt_state, st.params)
@@ -123,7 +154,7 @@ def _update(env: Any, apply_fn: ApplyFn, loss_fn: LossFn, config: Config):
         params = jax.tree_util.tree_map(keep, params, st.params)
         opt_state = jax.tree_util.tree_map(keep, opt_state, st.opt_state)
         metrics = {"loss": jax.lax.pmean(loss, AXIS), "grad_norm": norm, "skipped": 1.0 - finite.astype(jnp.float32),
-                   **{k: jax.lax.pmean(v, AXIS) for k, v in aux.items()}}
+                   **{n: jax.lax.pmean(v, AXIS) for n, v in aux.items()}, **extra}
         return State(params=params, opt_state=opt_state, env_state=ends, iteration=st.iteration + 1), metrics
 
     return update
@@ -166,7 +197,7 @@ def gradient_stats(env: Any, apply_fn: ApplyFn, loss_fn: LossFn, params: Any, st
     def per_step_losses(p, s):
         def body(st, _):
             s1 = step(st, apply_fn(p, st.obs))
-            return s1, loss_fn(s1)[0]
+            return s1, jnp.sum(loss_fn(s1)[0])
 
         return jax.lax.scan(body, jax.lax.stop_gradient(s), None, length=h_max)[1]
 
