@@ -164,14 +164,13 @@ def finetune_run(run_dir: Path, out: Path, overrides: list[str], *, progress: bo
             chunks[n] = apg.make_chunk(env, apply_fn, loss_fn, ft, n)
         return chunks[n]
 
-    rows, compile_s = [], 0.0
+    rows, counts = [], []
     loop = run_chunks(chunk, state, total_iters=ft.num_updates, chunk_iters=ft.chunk_updates)
     for row, tick in loop:
-        if tick.chunks_run == 1:  # the first chunk's time is mostly its compile
-            compile_s = tick.wall_s
         row = {k: float(v) for k, v in row.items()} | {"updates": tick.done_iters, "wall_s": tick.wall_s,
                                                        "updates_per_s": tick.iterations / tick.wall_s}
         rows.append(row)
+        counts.append(tick.iterations)
         runs.append_csv(out / "finetune.csv", row, COLUMNS + tuple(sorted(k for k in row if k.startswith("weight_"))))
         if progress:
             print(f"finetune: updates {tick.done_iters:>5d}/{ft.num_updates}  loss {row['loss']:.4f}  "
@@ -182,11 +181,12 @@ def finetune_run(run_dir: Path, out: Path, overrides: list[str], *, progress: bo
     manifest["finetune"] = {"source": str(run_dir), "config": dataclasses.asdict(ft), "updates": ft.num_updates,
                             "solver_iterations": 1}
     policy_write.write_safely(out / runs.POLICY, manifest, arrays)
-    steady = [r["wall_s"] for r in rows[1:]] or [rows[0]["wall_s"]]
-    per_update = sum(steady) / sum(ft.chunk_updates for _ in steady)
+    # the first chunk's time is mostly its compile: the rate comes from the chunks after it
+    k = 1 if len(rows) > 1 else 0
+    per_update = sum(r["wall_s"] for r in rows[k:]) / sum(counts[k:])
     info = {
         "status": "complete", "source_run": str(run_dir), "exojax_version": __version__, "devices": jax.device_count(),
-        "updates": ft.num_updates, "init_s": init_s, "first_chunk_s": compile_s,
+        "updates": ft.num_updates, "init_s": init_s, "first_chunk_s": rows[0]["wall_s"],
         "train_s": sum(r["wall_s"] for r in rows), "updates_per_s": 1.0 / per_update,
         "physics_steps_per_s": ft.num_envs * ft.horizon * env.n_substeps / per_update,
         "skipped_updates": int(sum(r["skipped"] for r in rows)),

@@ -18,7 +18,7 @@ class Config:
 
     horizon: int = 16  # control steps differentiated through per update (short: long ones explode)
     num_envs: int = 32  # envs per update (split over the devices)
-    num_updates: int = 300
+    num_updates: int = 600
     learning_rate: float = 3e-5  # Adam
     max_grad_norm: float = 1.0  # global-norm clip of each update's gradient
     # "mae": mean absolute tracking error, degrees (what the protocol reports);
