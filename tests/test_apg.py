@@ -44,6 +44,22 @@ class Line(Env):
         return "line"
 
 
+class ShiftedLine(Line):
+    """x' = x + a + 0.1: the 'accurate' model a SurrogateGradient steps, beside Line's derivatives."""
+
+    def step(self, state: State, action: jax.Array) -> State:
+        x = state.obs + action + 0.1
+        return state.replace(pipeline_state=x, obs=x, reward=-jnp.sum(x ** 2))
+
+
+class DoubledLine(Line):
+    """x' = x + 2 a: another model, whose derivative dx'/da = 2."""
+
+    def step(self, state: State, action: jax.Array) -> State:
+        x = state.obs + 2 * action
+        return state.replace(pipeline_state=x, obs=x, reward=-jnp.sum(x ** 2))
+
+
 def apply_fn(w, obs):
     return w * obs
 
@@ -171,6 +187,18 @@ def test_simplex_projection_by_hand():
     gram = jnp.asarray([[1.0, -2.0], [-2.0, 4.0]])  # 1-D gradients g1 = 1, g2 = -2: |w1 g1 + w2 g2|^2
     w = apg.min_norm_weights(gram)
     np.testing.assert_allclose(w, [2 / 3, 1 / 3], atol=1e-4)  # 2/3 * 1 - 1/3 * 2 = 0
+
+
+def test_a_surrogate_gradient_env_follows_the_forward_values_with_the_other_derivatives():
+    w, one = -0.5, dataclasses.replace(CONFIG, horizon=1)
+    env = apg.SurrogateGradient(DoubledLine(), ShiftedLine())
+    state = apg.init(env, apply_fn, jnp.asarray([w], jnp.float32), one, seed=3, spread_steps=1)
+    x0 = np.asarray(state.env_state.obs).reshape(-1).astype(np.float64)
+    state, m = apg.make_chunk(env, apply_fn, square_loss, one, 1)(state)
+    x1 = (1 + w) * x0 + 0.1  # the forward model's value
+    np.testing.assert_allclose(np.asarray(state.env_state.obs).reshape(-1), x1, rtol=1e-5)
+    # d/dw x1^2 = 2 x1 dx1/dw: x1 the forward model's, dx1/dw = 2 x0 the differentiable model's
+    np.testing.assert_allclose(jax.device_get(m)["grad_norm"][0], abs((2 * x1 * 2 * x0).mean()), rtol=1e-5)
 
 
 def test_bad_config_values_name_the_key():

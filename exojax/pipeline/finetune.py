@@ -88,6 +88,16 @@ def differentiable_env(env_cfg: Any, **model_changes: Any) -> Any:
     return ExoGaitEnv(dataclasses.replace(env_cfg, model=model))
 
 
+def finetune_env(env_cfg: Any, forward: str) -> Any:
+    """The env the fine-tune steps: the run's model with one-iteration derivatives ("run"), or the
+    one-iteration model alone ("differentiable")."""
+    from exojax.agents.apg import SurrogateGradient
+    from exojax.sim.env import ExoGaitEnv
+
+    diff = differentiable_env(env_cfg)
+    return SurrogateGradient(diff, ExoGaitEnv(env_cfg)) if forward == "run" else diff
+
+
 def loss_fn_of(env: Any, kind: str):
     """Per-step objectives of the exo env: each tracked joint's weighted absolute error in degrees ("mae"; they sum
     to the weighted mean) or minus the reward."""
@@ -148,13 +158,14 @@ def finetune_run(run_dir: Path, out: Path, overrides: list[str], *, progress: bo
     cfg = load_config(run_dir, overrides)
     ft = cfg.finetune
     claim_out(out, run_dir)
-    env = differentiable_env(cfg.env)
-    ctrl = C.policy(env, run_dir / "policy")
+    env = finetune_env(cfg.env, ft.forward)
+    exo = env.forward if ft.forward == "run" else env
+    ctrl = C.policy(exo, run_dir / "policy")
     params, apply_fn = trainable(ctrl.params)
-    loss_fn = loss_fn_of(env, ft.loss)
+    loss_fn = loss_fn_of(exo, ft.loss)
     save_resolved(cfg, out / runs.CONFIG)
     t0 = time.perf_counter()
-    state = apg.init(env, apply_fn, params, ft, seed=cfg.seed, spread_steps=env.max_episode_length())
+    state = apg.init(env, apply_fn, params, ft, seed=cfg.seed, spread_steps=exo.max_episode_length())
     jax.block_until_ready(state)
     init_s = time.perf_counter() - t0
     chunks: dict[int, Any] = {}
@@ -179,7 +190,7 @@ def finetune_run(run_dir: Path, out: Path, overrides: list[str], *, progress: bo
     final = _host(loop.state.params)
     manifest, arrays = _policy_arrays(run_dir / "policy", final)
     manifest["finetune"] = {"source": str(run_dir), "config": dataclasses.asdict(ft), "updates": ft.num_updates,
-                            "solver_iterations": 1}
+                            "gradient_solver_iterations": 1}
     policy_write.write_safely(out / runs.POLICY, manifest, arrays)
     # the first chunk's time is mostly its compile: the rate comes from the chunks after it
     k = 1 if len(rows) > 1 else 0
@@ -188,7 +199,7 @@ def finetune_run(run_dir: Path, out: Path, overrides: list[str], *, progress: bo
         "status": "complete", "source_run": str(run_dir), "exojax_version": __version__, "devices": jax.device_count(),
         "updates": ft.num_updates, "init_s": init_s, "first_chunk_s": rows[0]["wall_s"],
         "train_s": sum(r["wall_s"] for r in rows), "updates_per_s": 1.0 / per_update,
-        "physics_steps_per_s": ft.num_envs * ft.horizon * env.n_substeps / per_update,
+        "physics_steps_per_s": ft.num_envs * ft.horizon * exo.n_substeps / per_update,
         "skipped_updates": int(sum(r["skipped"] for r in rows)),
     }
     runs.write_run_json(out, info)

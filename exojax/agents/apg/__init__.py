@@ -9,13 +9,16 @@ Public API:
 - `init(env, apply_fn, params, config, *, seed, spread_steps) -> State` (leading axis = local devices).
 - `make_chunk(env, apply_fn, loss_fn, config, updates) -> chunk(state) -> (state, metrics)`;
   run it with `exojax.agents.ddpg.run_chunks`, the one host loop.
+- `SurrogateGradient(differentiable, forward)`: an env whose steps take `forward`'s values and
+  `differentiable`'s derivatives (the accurate trajectory, gradients from the model JAX can
+  differentiate).
 - `gradient_stats(env, apply_fn, loss_fn, params, states, horizon)`: NaN share, norms and
   signal-to-noise of per-env gradients (the fine-tune's diagnostic).
 """
 
 from exojax.agents.apg.config import Config
-from exojax.agents.apg.train import (AXIS, State, gradient_stats, init, make_chunk, min_norm_weights, optimizer,
-                                    rollout_loss, simplex_projection, spread)
+from exojax.agents.apg.train import (AXIS, State, SurrogateGradient, gradient_stats, init, make_chunk, min_norm_weights,
+                                    optimizer, rollout_loss, simplex_projection, spread)
 
 __all__ = ["Config", "State", "AXIS", "init", "make_chunk", "gradient_stats", "optimizer", "rollout_loss", "spread",
-           "simplex_projection", "min_norm_weights"]
+           "simplex_projection", "min_norm_weights", "SurrogateGradient"]

@@ -31,6 +31,11 @@ class Config:
     # jax.checkpoint on each control step: the backward pass recomputes a step's physics instead
     # of keeping every substep's residuals (memory ~ horizon, not horizon x substeps).
     remat: bool = True
+    # Whose physics the rollout follows: "run" steps the run's own model (its solver iterations)
+    # and takes the derivatives of the one-iteration model at those states (SurrogateGradient),
+    # so the fine-tune sees the trajectories the policy is evaluated on; "differentiable" steps the
+    # one-iteration model itself (cheaper, but its trajectories differ: docs/results/finetune).
+    forward: Literal["run", "differentiable"] = "run"
     chunk_updates: int = 10  # updates per compiled chunk (one progress / metrics row each)
 
     def __post_init__(self) -> None:
@@ -42,6 +47,8 @@ class Config:
             raise ValueError(f"finetune.learning_rate = {self.learning_rate}: must be > 0")
         if not self.max_grad_norm > 0:
             raise ValueError(f"finetune.max_grad_norm = {self.max_grad_norm}: must be > 0")
+        if self.forward not in ("run", "differentiable"):
+            raise ValueError(f"finetune.forward = {self.forward!r}: must be run or differentiable")
         if self.combine not in ("sum", "pareto"):
             raise ValueError(f"finetune.combine = {self.combine!r}: must be sum or pareto")
         if self.loss not in ("mae", "reward"):

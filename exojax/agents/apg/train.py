@@ -20,6 +20,7 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 import optax
+from brax.envs.base import Env
 from flax import struct
 
 from exojax.agents.apg.config import Config
@@ -39,6 +40,46 @@ class State:
     opt_state: Any
     env_state: Any  # (devices, envs per device, ...)
     iteration: jax.Array  # updates done
+
+
+class SurrogateGradient(Env):
+    """`forward`'s step values with `differentiable`'s derivatives: value = f(s, a), gradient = that of g(s, a).
+
+    Both envs must share one state structure (the same env with another solver setting, say).
+    The rollout then follows the accurate trajectory while its Jacobians come from the model
+    JAX can differentiate, evaluated on that trajectory.
+    """
+
+    def __init__(self, differentiable: Env, forward: Env) -> None:
+        self.differentiable, self.forward = differentiable, forward
+
+    def reset(self, rng: jax.Array) -> Any:
+        """The forward env's reset."""
+        return self.forward.reset(rng)
+
+    def step(self, state: Any, action: jax.Array) -> Any:
+        """forward.step's values, differentiable.step's gradient (float leaves; others from forward)."""
+        exact = jax.lax.stop_gradient(self.forward.step(state, action))
+        approx = self.differentiable.step(state, action)
+
+        def mix(e, d):
+            if jnp.issubdtype(jnp.result_type(e), jnp.floating):
+                return d + jax.lax.stop_gradient(e - d)
+            return e
+
+        return jax.tree_util.tree_map(mix, exact, approx)
+
+    @property
+    def observation_size(self) -> int:
+        return self.forward.observation_size
+
+    @property
+    def action_size(self) -> int:
+        return self.forward.action_size
+
+    @property
+    def backend(self) -> str:
+        return self.forward.backend
 
 
 def optimizer(config: Config) -> optax.GradientTransformation:
