@@ -31,11 +31,12 @@ class Config:
     # jax.checkpoint on each control step: the backward pass recomputes a step's physics instead
     # of keeping every substep's residuals (memory ~ horizon, not horizon x substeps).
     remat: bool = True
-    # Whose physics the rollout follows: "run" steps the run's own model (its solver iterations)
-    # and takes the derivatives of the one-iteration model at those states (SurrogateGradient),
-    # so the fine-tune sees the trajectories the policy is evaluated on; "differentiable" steps the
-    # one-iteration model itself (cheaper, but its trajectories differ: docs/results/finetune).
-    forward: Literal["run", "differentiable"] = "run"
+    # Whose physics the rollout follows: "differentiable" steps the one-iteration model itself;
+    # "run" steps the run's own model (its solver iterations) and takes the one-iteration model's
+    # derivatives at those states (SurrogateGradient), so the rollout follows the trajectories the
+    # policy is evaluated on. Measured (docs/results/finetune): "run" tracked no better, cost 20 %
+    # more and its gradients were ~300x larger before the clip, so the default is "differentiable".
+    forward: Literal["run", "differentiable"] = "differentiable"
     chunk_updates: int = 10  # updates per compiled chunk (one progress / metrics row each)
 
     def __post_init__(self) -> None:
