@@ -116,6 +116,10 @@ def summary(before: Path, members: list[str]) -> None:
 
 def main() -> None:
     """Run the study's steps that are not done yet."""
+    from exojax.devices import configure_host_devices
+
+    # One XLA device, as the published study ran (the CLI's default is two: other bits, twice the rate).
+    configure_host_devices(1)
     from exojax.pipeline.finetune import diagnose_run
 
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])

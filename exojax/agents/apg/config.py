@@ -34,8 +34,8 @@ class Config:
     # Whose physics the rollout follows: "differentiable" steps the one-iteration model itself;
     # "run" steps the run's own model (its solver iterations) and takes the one-iteration model's
     # derivatives at those states (SurrogateGradient), so the rollout follows the trajectories the
-    # policy is evaluated on. Measured (docs/results/finetune): "run" tracked no better, cost 20 %
-    # more and its gradients were ~300x larger before the clip, so the default is "differentiable".
+    # policy is evaluated on. Measured (docs/results/finetune): "run" tracked no better, cost 30 %
+    # more and its gradients were ~280x larger before the clip, so the default is "differentiable".
     forward: Literal["run", "differentiable"] = "differentiable"
     chunk_updates: int = 10  # updates per compiled chunk (one progress / metrics row each)
 
