@@ -43,11 +43,12 @@ COLUMNS = ("member", "engine", "stage", "policy", "episodes", *(f"mae_{j}_deg" f
 
 
 def overall(folder: Path, stage: int | str) -> dict[str, str]:
-    """The first row of `folder`/stage<stage>_overall.csv (or val_overall.csv)."""
+    """`folder`/stage<stage>_overall.csv (or val_overall.csv) as {"episodes": n, "mae_<joint>_deg": mean}."""
     from exojax.tabular import read_csv
 
     name = "val_overall.csv" if stage == "val" else f"stage{stage}_overall.csv"
-    return read_csv(folder / name)[0]
+    rows = read_csv(folder / name)
+    return {"episodes": rows[0]["episodes"], **{f"mae_{r['joint']}_deg": r["mae_deg_mean"] for r in rows}}
 
 
 def forward(source: Path) -> None:
