@@ -138,19 +138,13 @@ def _policy_arrays(src: Path, layers: Any) -> tuple[dict, dict[str, np.ndarray]]
     return json.loads((src / "manifest.json").read_text()), arrays
 
 
-def _host(tree: Any) -> Any:
-    import jax
-
-    return jax.tree_util.tree_map(lambda x: np.asarray(x)[0], jax.device_get(tree))
-
-
 def finetune_run(run_dir: Path, out: Path, overrides: list[str], *, progress: bool = True) -> dict[str, Any]:
     """Fine-tune RUN's policy into the new run folder `out`; returns its run.json."""
     import jax
 
     from exojax import __version__, policy_write
     from exojax.agents import apg
-    from exojax.agents.ddpg import run_chunks
+    from exojax.agents.ddpg import run_chunks, unreplicate
     from exojax.eval import controllers as C
     from exojax.experiment import save_resolved
     from exojax.pipeline import runs
@@ -187,7 +181,7 @@ def finetune_run(run_dir: Path, out: Path, overrides: list[str], *, progress: bo
             print(f"finetune: updates {tick.done_iters:>5d}/{ft.num_updates}  loss {row['loss']:.4f}  "
                   f"grad norm {row['grad_norm']:.3g}  skipped {int(row['skipped'])}  "
                   f"{row['updates_per_s']:.2f} updates/s  ETA {tick.eta_s:,.0f} s", file=sys.stderr)
-    final = _host(loop.state.params)
+    final = unreplicate(loop.state.params)
     manifest, arrays = _policy_arrays(run_dir / "policy", final)
     manifest["finetune"] = {"source": str(run_dir), "config": dataclasses.asdict(ft), "updates": ft.num_updates,
                             "gradient_solver_iterations": 1}
