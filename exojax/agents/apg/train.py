@@ -130,10 +130,9 @@ def init(env: Any, apply_fn: ApplyFn, params: Any, config: Config, *, seed: int,
     return jax.pmap(one, axis_name=AXIS, devices=devs)(jnp.arange(len(devs)))
 
 
-def rollout_loss(env: Any, apply_fn: ApplyFn, loss_fn: LossFn, params: Any, state: Any, horizon: int,
-                 remat: bool) -> tuple[jax.Array, tuple[Any, dict[str, jax.Array]]]:
-    """Per-objective mean loss (k,) of one env over `horizon` steps from `state` (held constant), its end state
-    and metrics."""
+def rollout(env: Any, apply_fn: ApplyFn, loss_fn: LossFn, params: Any, state: Any, horizon: int,
+            remat: bool) -> tuple[Any, jax.Array, dict[str, jax.Array]]:
+    """(end state, per-step objectives (horizon, k), per-step metrics) of one env from `state` (held constant)."""
     step = jax.checkpoint(env.step) if remat else env.step
 
     def body(s, _):
@@ -142,6 +141,14 @@ def rollout_loss(env: Any, apply_fn: ApplyFn, loss_fn: LossFn, params: Any, stat
         return s1, (jnp.atleast_1d(loss), aux)
 
     end, (losses, aux) = jax.lax.scan(body, jax.lax.stop_gradient(state), None, length=horizon)
+    return end, losses, aux
+
+
+def rollout_loss(env: Any, apply_fn: ApplyFn, loss_fn: LossFn, params: Any, state: Any, horizon: int,
+                 remat: bool) -> tuple[jax.Array, tuple[Any, dict[str, jax.Array]]]:
+    """Per-objective mean loss (k,) of one env over `horizon` steps from `state` (held constant), its end state
+    and metrics."""
+    end, losses, aux = rollout(env, apply_fn, loss_fn, params, state, horizon, remat)
     return losses.mean(0), (end, {k: v.mean() for k, v in aux.items()})
 
 
@@ -232,15 +239,10 @@ def gradient_stats(env: Any, apply_fn: ApplyFn, loss_fn: LossFn, params: Any, st
     """
     env = _prepare(env)
     h_max = max(horizons)
-    step = jax.checkpoint(env.step) if remat else env.step
     weights = jnp.stack([jnp.where(jnp.arange(h_max) < h, 1.0 / h, 0.0) for h in horizons])
 
-    def per_step_losses(p, s):
-        def body(st, _):
-            s1 = step(st, apply_fn(p, st.obs))
-            return s1, jnp.sum(loss_fn(s1)[0])
-
-        return jax.lax.scan(body, jax.lax.stop_gradient(s), None, length=h_max)[1]
+    def per_step_losses(p, s):  # the objectives' sum at each step
+        return rollout(env, apply_fn, loss_fn, p, s, h_max, remat)[1].sum(axis=1)
 
     def one(s):
         losses, vjp = jax.vjp(lambda p: per_step_losses(p, s), params)
