@@ -57,12 +57,12 @@ def measure_mjx(overrides: dict, batch: int, nsteps: int, repeats: int = 2) -> M
     from exojax.sim.model import ModelConfig, build_model
 
     model = build_model(ModelConfig(**overrides))
-    mx = mjx.put_model(model.mj_model)
     devices = jax.local_devices()
+    mx = mjx.put_model(model.mj_model, device=devices[0])
     ndev = len(devices) if batch % len(devices) == 0 and batch >= len(devices) else 1
     per = batch // ndev
 
-    d0 = mjx.make_data(mx)
+    d0 = mjx.make_data(mx, device=devices[0])
     # small per-env spread of joint angles so the envs are not identical
     rng = np.random.default_rng(0)
     qpos = np.tile(np.asarray(d0.qpos), (ndev, per, 1))

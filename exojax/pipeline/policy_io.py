@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from exojax import policy_write
-from exojax.config import to_dict
+from exojax.config import ConfigError, to_dict
 from exojax.experiment import ExperimentConfig, action_names, action_scales
 
 
@@ -103,7 +103,14 @@ def restore_params(cfg: ExperimentConfig, env: Any, checkpoint_dir: str | Path, 
     if ddpg.latest_step(checkpoint_dir) is None:
         raise FileNotFoundError(f"no checkpoint in {checkpoint_dir} (was the run trained past its first "
                                 "checkpoint?)")
-    template = jax.eval_shape(lambda: ddpg.init(env, cfg.agent, cfg.seed))
+    from exojax.agents.ddpg.checkpoint import load_meta
+
+    # The checkpoint's own env-shard count (a sweep member placed on one device has 1); older ones: every device.
+    shards = int(load_meta(checkpoint_dir, step).get("env_shards", jax.device_count()))
+    if shards > jax.local_device_count():
+        raise ConfigError(f"checkpoint {checkpoint_dir} splits its envs over {shards} devices, this process has "
+                          f"{jax.local_device_count()}: run with EXOJAX_HOST_DEVICES={shards} to read it")
+    template = jax.eval_shape(lambda: ddpg.init(env, cfg.agent, cfg.seed, devices=jax.local_devices()[:shards]))
     state, _ = ddpg.restore(checkpoint_dir, template, step=step)
     iteration = int(np.asarray(state.iteration).reshape(-1)[0])
     env_steps = int(np.asarray(state.env_steps).reshape(-1)[0])

@@ -1,10 +1,12 @@
-"""The training commands' process setup (`exojax train`, `exojax sweep`): devices, compile cache, SIGTERM.
+"""The training commands' process setup (`exojax train`, `exojax sweep`): processes, devices, compile cache,
+SIGTERM.
 
 No jax import at module level.
 """
 
 from __future__ import annotations
 
+import argparse
 import contextlib
 import signal
 import threading
@@ -14,6 +16,35 @@ from types import FrameType
 
 from exojax.config import ConfigError
 from exojax.experiment import ExperimentConfig
+
+
+def add_process_arguments(parser: argparse.ArgumentParser) -> None:
+    """--coordinator HOST:PORT --num-processes N --process-id I: one run over several processes (machines)."""
+    group = parser.add_argument_group("several processes (jax.distributed: run the same command once per process, "
+                                      "each with its own --process-id, all with the same --out on a shared disk)")
+    group.add_argument("--coordinator", metavar="HOST:PORT", default=None,
+                       help="address of process 0, which coordinates the run (e.g. 10.0.0.1:12355)")
+    group.add_argument("--num-processes", type=int, default=None, metavar="N", help="processes in the run")
+    group.add_argument("--process-id", type=int, default=None, metavar="I", help="this process, 0..N-1")
+
+
+def join_processes(args: argparse.Namespace) -> None:
+    """Join the multi-process run the arguments name (before any jax computation); nothing without them."""
+    given = [args.coordinator is not None, args.num_processes is not None, args.process_id is not None]
+    if not any(given):
+        return
+    if not all(given):
+        raise ConfigError("--coordinator, --num-processes and --process-id go together (the arguments of "
+                          "jax.distributed.initialize): give all three, or none for one process")
+    if getattr(args, "out", None) is None and getattr(args, "resume", None) is None:
+        raise ConfigError("a multi-process run needs --out DIR (or --resume DIR): every process must name the "
+                          "same folder")
+    from exojax.parallel import join
+
+    try:
+        join(args.coordinator, args.num_processes, args.process_id)
+    except ValueError as err:
+        raise ConfigError(str(err)) from None
 
 
 def enable_compile_cache() -> None:

@@ -1,7 +1,7 @@
 """One run folder's training (`exojax train`): train (`exojax.pipeline.training_attempt`), then export the policy.
 
 The learning itself is `ddpg.init` + one compiled `ddpg.make_train_chunk` (iterations fused
-under lax.scan, pmapped over the host devices); the host loop (`ddpg.run_chunks`, driven by
+under lax.scan, one SPMD program over the device mesh); the host loop (`ddpg.run_chunks`, driven by
 `training_attempt.TrainingAttempt`) only runs between chunks. The chunk is compiled ahead of time
 (`lower().compile()`), so compile time is measured and reported apart from training time. A
 resumed run restores the whole TrainState from the newest checkpoint and continues with
@@ -44,7 +44,7 @@ def train_run_folder(run_dir: Path, cfg: ExperimentConfig, *, resume: bool, requ
 
     run_dir.mkdir(parents=True, exist_ok=True)
     log = RunLog(run_dir / runs.LOG, stream)
-    if not (run_dir / runs.CONFIG).is_file():
+    if runs.writes_here() and not (run_dir / runs.CONFIG).is_file():
         save_resolved(cfg, run_dir / runs.CONFIG)
     env = make_env(cfg.env)
     val = None
@@ -70,6 +70,8 @@ def train_run_folder(run_dir: Path, cfg: ExperimentConfig, *, resume: bool, requ
         params, step, env_steps, selected = val.export_choice(params, step, env_steps)
         if val.summary() is not None:
             attempt.info["export"] = val.summary()
+    if not runs.writes_here():  # process 0 exports the policy of the folder every process trained
+        return attempt.finish("complete")
     folder, what = policy_io.export_safely(params, cfg, env, run_dir / runs.POLICY, step=step, env_steps=env_steps,
                                            selected=selected)
     chosen = f", the best validation at env step {env_steps:,d}" if selected else ""

@@ -177,6 +177,15 @@ def _alive(owner: dict[str, Any]) -> bool:
     return True
 
 
+def writes_here() -> bool:
+    """Whether this process writes the folder's files: always, except on processes 1.. of a jax.distributed run
+    (every process trains; process 0 writes the one folder they share, orbax checkpoints apart)."""
+    import sys
+
+    jax = sys.modules.get("jax")  # not imported: no distributed run
+    return jax is None or jax.process_index() == 0
+
+
 def read_run_json(run_dir: str | Path) -> dict[str, Any]:
     """`run.json` of a run folder ({} when absent); an older file's list of attempts comes under `ATTEMPTS`."""
     path = Path(run_dir) / RUN_JSON

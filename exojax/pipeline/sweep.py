@@ -21,10 +21,12 @@ not stopped.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 from pathlib import Path
 
 from exojax.config import ConfigError
+from exojax.pipeline.process_setup import add_process_arguments
 from exojax.pipeline.sweep_folder import SweepSpec
 
 HELP = "train seeds x a hyperparameter grid as one vmapped program; export, evaluate and summarise every member"
@@ -53,6 +55,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--ensemble", action="store_true",
                         help="also combine all members into DIR/ensemble (mean action) and evaluate it")
     parser.add_argument("--progress", choices=["auto", "bar", "lines", "none"], default=None)
+    add_process_arguments(parser)
     parser.add_argument("--stop-after", type=int, default=None, metavar="CHUNKS",
                         help="stop after CHUNKS chunks (checkpointed; continue with --resume)")
 
@@ -83,10 +86,13 @@ def run(args: argparse.Namespace) -> int:
     from exojax.pipeline import runs
     from exojax.pipeline import sweep_folder
     from exojax.pipeline import tensorboard as tb
-    from exojax.pipeline.process_setup import check_devices, enable_compile_cache, sigterm_as_interrupt
+    from exojax.parallel import barrier
+    from exojax.pipeline.process_setup import (check_devices, enable_compile_cache, join_processes,
+                                               sigterm_as_interrupt)
 
     if args.stop_after is not None and args.stop_after < 1:
         raise ConfigError(f"--stop-after {args.stop_after}: must be >= 1")
+    join_processes(args)
     if args.resume is not None:
         given = [opt for opt, v in (("--seeds", args.seeds), ("--grid", args.grid), ("--set", args.set),
                                     ("--out", args.out), ("--stages", args.stages), ("--no-eval", args.no_eval),
@@ -105,9 +111,10 @@ def run(args: argparse.Namespace) -> int:
         resume, require = sweep_folder.claim(out, spec, __version__), False
         if resume:
             print(f"exojax sweep: {out} holds this same sweep, unfinished; continuing it", file=sys.stderr)
+    barrier("exojax folder checked")  # every process has read the folder before process 0 writes to it
     out.mkdir(parents=True, exist_ok=True)
     enable_compile_cache()
-    with runs.RunLock(out), sigterm_as_interrupt():
+    with runs.RunLock(out) if runs.writes_here() else contextlib.nullcontext(), sigterm_as_interrupt():
         try:
             return run_sweep(out, spec, resume=resume, require_checkpoint=require, stop_after=args.stop_after,
                              progress=args.progress)
@@ -131,6 +138,8 @@ def run_sweep(out: Path, spec: SweepSpec, *, resume: bool, require_checkpoint: b
         print(f"sweep folder: {out}  (stopped; continue with `exojax sweep --resume {out}`)")
         return 0
     export_members(attempt, state)
+    if not attempt.writer:  # processes 1.. of a multi-process sweep: training and checkpoints done
+        return 0
     names = [k for k, _ in spec.grid]
     members = attempt.info["members"]
     evaluate_run = load_evaluate_run() if spec.evaluate else None

@@ -24,6 +24,8 @@ def export_members(attempt: TrainingAttempt, state: Any) -> None:
         if ddpg.latest_step(ckdir) != step:  # a resumed sweep may have saved it before it stopped
             ddpg.save(ckdir, mstate, config=m.cfg.agent, metrics=m.rows, keep=cfg.train.keep_checkpoints,
                       save_buffer=cfg.train.save_buffer, **(m.val.checkpoint_args() if m.val is not None else {}))
+        if not attempt.writer:  # the checkpoint above is every process's; the files below are process 0's
+            continue
         params = ddpg.unreplicate(mstate.params)
         env_steps = int(np.asarray(jax.device_get(mstate.env_steps)).reshape(-1)[0])
         mstep, selected, extra = step, None, {}

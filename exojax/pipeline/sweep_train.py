@@ -33,7 +33,7 @@ def member_folders(out: Path, spec: SweepSpec, members: list[dict[str, Any]], en
         mc = cfg.replace(name=f"{cfg.name}-m{m['member']}", seed=m["seed"], agent=cfg.agent.replace(**m["hparams"]))
         d = out / runs.MEMBERS / str(m["member"])
         d.mkdir(parents=True, exist_ok=True)
-        if not (d / runs.CONFIG).is_file():
+        if runs.writes_here() and not (d / runs.CONFIG).is_file():
             save_resolved(mc, d / runs.CONFIG)
         m["dir"] = str(d.relative_to(out))
         val = None
@@ -51,7 +51,7 @@ def train_sweep(out: Path, spec: SweepSpec, *, resume: bool, require_checkpoint:
     import jax
 
     log = RunLog(out / runs.SWEEP_LOG, STDERR)
-    if not (out / runs.SWEEP_CONFIG).is_file():
+    if runs.writes_here() and not (out / runs.SWEEP_CONFIG).is_file():
         save_resolved(spec.cfg, out / runs.SWEEP_CONFIG)
     members = members_of(spec.seeds, spec.grid)
     env = make_env(spec.cfg.env)

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 from pathlib import Path
 
 from exojax.config import ConfigError
+from exojax.pipeline.process_setup import add_process_arguments
 
 HELP = "train DDPG on an experiment config into a run folder (or --resume an interrupted run)"
 
@@ -27,6 +29,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--evaluate", action="store_true",
                         help="when training is complete, evaluate the policy on the config's eval.stages "
                              "(`exojax evaluate`), so one command trains, exports and evaluates")
+    add_process_arguments(parser)
     parser.add_argument("--stop-after", type=int, default=None, metavar="CHUNKS",
                         help="stop after CHUNKS chunks (checkpointed; continue with --resume), "
                              "e.g. to fit a batch-queue time limit")
@@ -38,11 +41,14 @@ def run(args: argparse.Namespace) -> int:
     from exojax.experiment import load_experiment
     from exojax.pipeline import runs
     from exojax.pipeline import tensorboard as tb
-    from exojax.pipeline.process_setup import check_devices, enable_compile_cache, sigterm_as_interrupt
+    from exojax.parallel import barrier
+    from exojax.pipeline.process_setup import (check_devices, enable_compile_cache, join_processes,
+                                               sigterm_as_interrupt)
     from exojax.pipeline.run_folder_train import train_run_folder
 
     if args.stop_after is not None and args.stop_after < 1:
         raise ConfigError(f"--stop-after {args.stop_after}: must be >= 1")
+    join_processes(args)
     if args.resume is not None:
         if args.set or args.seed is not None or args.out is not None:
             raise ConfigError("--resume DIR continues DIR exactly as configured: --set, --seed and --out do not "
@@ -67,10 +73,11 @@ def run(args: argparse.Namespace) -> int:
         if resume:
             runs.check_version(runs.read_config(run_dir), run_dir / runs.CONFIG, __version__)
             print(f"exojax train: {run_dir} holds this same run; continuing it", file=sys.stderr)
+    barrier("exojax folder checked")  # every process has read the folder before process 0 writes to it
     run_dir.mkdir(parents=True, exist_ok=True)
     enable_compile_cache()
     argv = sys.argv[1:]
-    with runs.RunLock(run_dir), sigterm_as_interrupt():
+    with runs.RunLock(run_dir) if runs.writes_here() else contextlib.nullcontext(), sigterm_as_interrupt():
         try:
             result = train_run_folder(run_dir, cfg, resume=resume, require_checkpoint=require,
                                       stop_after=args.stop_after, progress=args.progress, argv=argv)

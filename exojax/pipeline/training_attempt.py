@@ -2,7 +2,7 @@
 
 A `TrainingAttempt` is one process's training of the members of a folder: a single run (`stacked = False`: the state of
 `ddpg.init`, the folder is the run folder) or the members of a sweep (`stacked = True`: the
-state of `ddpg.init_sweep`, leaves (devices, members, ...), one compiled program; the folder
+state of `ddpg.init_sweep`, leaves (env shards, members, ...), one compiled program; the folder
 holds `checkpoints/` of the whole stacked state and `members/<k>/`). The chunks run in the
 agents' host loop (`ddpg.run_chunks`); between chunks the attempt writes each member's
 metrics.csv row (and TensorBoard events, validation fields and val_curve.png), the progress
@@ -60,12 +60,16 @@ STDERR = _CurrentStderr()
 
 
 class RunLog:
-    """Timestamped lines to a log file (always) and to a stream (unless quiet)."""
+    """Timestamped lines to a log file (always) and to a stream (unless quiet); silent on processes 1.. of a
+    multi-process run (`runs.writes_here`)."""
 
     def __init__(self, path: Path, stream: TextIO | None = STDERR) -> None:
         self.path, self.stream = path, stream
+        self.enabled = runs.writes_here()
 
     def __call__(self, msg: str, *, echo: bool = True) -> None:
+        if not self.enabled:
+            return
         stamp = time.strftime("%Y-%m-%d %H:%M:%S")
         with self.path.open("a") as fh:
             fh.write(f"{stamp}  {msg}\n")
@@ -137,7 +141,7 @@ def plan(cfg: ExperimentConfig) -> tuple[int, int]:
 def compile_chunk(chunk: Any, state: Any) -> tuple[Callable[[Any], Any], float]:
     """(callable, compile seconds): the chunk compiled ahead of time for `state`'s shapes."""
     t0 = time.perf_counter()
-    compiled = chunk._fn.lower(state).compile()  # a TrainChunk wraps a jax.pmap: compile it ahead of time
+    compiled = chunk._fn.lower(state).compile()  # a TrainChunk wraps a jitted SPMD program: compile it ahead
     return compiled, time.perf_counter() - t0
 
 
@@ -163,6 +167,7 @@ class TrainingAttempt:
         self.init_s = self.compile_s = self.train_s = 0.0
         self.chunks_run = self.done_iters = 0
         self.resumed = False
+        self.writer = runs.writes_here()  # processes 1.. of a multi-process run train, and write nothing
 
     # -- start: run.json, init, restore ------------------------------------------------------------
     def start(self, *, resume: bool, require_checkpoint: bool, argv: list[str] | None, header: str,
@@ -179,13 +184,16 @@ class TrainingAttempt:
         self.resumed = resume and ddpg.latest_step(self.ckdir) is not None
         if require_checkpoint and not self.resumed:
             raise FileNotFoundError(f"no checkpoint in {self.ckdir}: nothing to resume ({restart_hint})")
+        self.member_groups = self._member_groups(resume, n_dev)
         self.info.update({"exojax_version": __version__, "jax_version": jax.__version__, "devices": n_dev,
+                          "processes": jax.process_count(),
+                          "mesh": {"env_shards": n_dev // self.member_groups, "member_groups": self.member_groups},
                           "platform": jax.devices()[0].platform, "status": "running",
                           "host": {"cpus": os.cpu_count(), "machine": platform.machine()}})
         self.info.setdefault("created", time.strftime("%Y-%m-%d %H:%M:%S"))
         self.info.setdefault(runs.ATTEMPTS, []).append({"started": time.strftime("%Y-%m-%d %H:%M:%S"),
                                                      "argv": argv or sys.argv[1:], "resumed": self.resumed})
-        runs.write_run_json(self.root, self.info)
+        self._write_run_json()
         self.total_iters, self.n = plan(self.cfg)
         self.total_steps = self.total_iters * self.cfg.agent.num_envs
         self.log(header)
@@ -195,7 +203,8 @@ class TrainingAttempt:
         t0 = time.perf_counter()
         if self.stacked:
             hp = {k: [getattr(m.cfg.agent, k) for m in self.members] for k in self.cfg.agent.sweepable}
-            state = ddpg.init_sweep(self.env, self.cfg.agent, [m.cfg.seed for m in self.members], hp)
+            state = ddpg.init_sweep(self.env, self.cfg.agent, [m.cfg.seed for m in self.members], hp,
+                                    member_groups=self.member_groups)
         else:
             state = ddpg.init(self.env, self.cfg.agent, self.cfg.seed)
         jax.block_until_ready(state)
@@ -204,8 +213,24 @@ class TrainingAttempt:
             state = self._restore(state)
         self.done_iters = ddpg.iteration_of(state)
         for m in self.members:
-            runs.write_csv(m.dir / runs.METRICS, m.rows, self.columns)  # drops rows after the checkpoint
+            if self.writer:
+                runs.write_csv(m.dir / runs.METRICS, m.rows, self.columns)  # drops rows after the checkpoint
         return state
+
+    def _write_run_json(self) -> None:
+        if self.writer:
+            runs.write_run_json(self.root, self.info)
+
+    def _member_groups(self, resume: bool, n_dev: int) -> int:
+        """How many device groups the members are spread over (1 for a single run): a resumed folder keeps its
+        own (a sweep recorded before members were placed on devices split every member over all of them)."""
+        from exojax.parallel import member_shards
+
+        if not self.stacked:
+            return 1
+        if resume and self.info.get("devices") is not None:
+            return int(self.info.get("mesh", {}).get("member_groups", 1))
+        return member_shards(len(self.members), n_dev)
 
     def _restore(self, state: Any) -> Any:
         from exojax.agents import ddpg
@@ -263,8 +288,11 @@ class TrainingAttempt:
         cfg, n, k = self.cfg, self.n, len(self.members)
         done = ddpg.iteration_of(state)
         if done < self.total_iters:
-            chunk = ddpg.make_sweep_chunk if self.stacked else ddpg.make_train_chunk
-            fn, self.compile_s = compile_chunk(chunk(self.env, cfg.agent, n), state)
+            if self.stacked:
+                chunk = ddpg.make_sweep_chunk(self.env, cfg.agent, n, members=k, member_groups=self.member_groups)
+            else:
+                chunk = ddpg.make_train_chunk(self.env, cfg.agent, n)
+            fn, self.compile_s = compile_chunk(chunk, state)
             what = f"{'sweep' if self.stacked else 'train'} chunk ({n} iterations x {cfg.agent.num_envs} envs" + \
                    (f" x {k} members" if self.stacked else "") + f", {cfg.agent.updates_per_iteration} updates each)"
             self.log(f"compiled: env reset + init {self.init_s:.1f} s, {what} {self.compile_s:.1f} s; compile time "
@@ -279,7 +307,8 @@ class TrainingAttempt:
             fn = None
             self.log(f"training already complete ({self.total_steps:,d} env steps)")
         prog = Progress(progress or cfg.train.progress, self.total_steps * k, done * cfg.agent.num_envs * k, self.log)
-        boards = [tb.MetricsBoard(m.dir, m.rows) for m in self.members] if cfg.train.tensorboard else []
+        boards = [tb.MetricsBoard(m.dir, m.rows) for m in self.members] if cfg.train.tensorboard and self.writer \
+            else []
         elapsed_before = float(self.members[0].rows[-1]["elapsed_s"]) if self.members[0].rows else 0.0
         loop = ddpg.run_chunks(lambda _: fn, state, total_iters=self.total_iters, chunk_iters=n,
                                checkpoint_every=cfg.train.checkpoint_every, stop_after=stop_after)
@@ -334,10 +363,11 @@ class TrainingAttempt:
                 row.update(m.val.evaluate(params, iteration=tick.done_iters, env_steps=row["env_steps"]))
                 self.log((f"member {i}: " if self.stacked else "") + m.val.line(row), echo=mode == "lines")
             m.rows.append(row)
-            runs.append_csv(m.dir / runs.METRICS, row, self.columns)
+            if self.writer:
+                runs.append_csv(m.dir / runs.METRICS, row, self.columns)
             if boards:
                 boards[i].write(row)
-            if evaluated:
+            if evaluated and self.writer:
                 m.val.draw(m.rows, m.dir / VAL_CURVE)
             out.append(row)
         return out
@@ -371,6 +401,6 @@ class TrainingAttempt:
         self.info[runs.ATTEMPTS][-1].update({"ended": time.strftime("%Y-%m-%d %H:%M:%S"), "status": status,
                                           "init_compile_s": round(self.init_s, 3),
                                           "chunk_compile_s": round(self.compile_s, 3), "train_s": round(train_s, 3)})
-        runs.write_run_json(self.root, self.info)
+        self._write_run_json()
         return AttemptResult(self.root, status == "complete", self.done_iters * self.cfg.agent.num_envs,
                              self.total_steps, chunks_run, self.compile_s, train_s, self.init_s)

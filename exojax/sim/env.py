@@ -146,8 +146,10 @@ class ExoGaitEnv(ObservedEnv, Env):
         self._exo_act = jnp.asarray(np.concatenate([m.exo_actuator[s] for s in config.actuated_sides]))
         # The MjModel this env steps (the implicit impedance driver adds its damping to the exo motors).
         self.mj_model = driver.driven_model(m.mj_model, np.asarray(self._exo_act), config)
-        self.mjx_model = mjx.put_model(self.mj_model)
-        self._data0 = mjx.make_data(self.mj_model)
+        # On this process's device (mjx's default, jax.devices()[0], belongs to process 0 under jax.distributed).
+        local = jax.local_devices()[0]
+        self.mjx_model = mjx.put_model(self.mj_model, device=local)
+        self._data0 = mjx.make_data(self.mj_model, device=local)
         self.control_dt = float(m.cfg.control_dt)
         self.physics_dt = float(m.cfg.physics_dt)
         self.n_substeps = int(m.n_substeps)

@@ -8,8 +8,10 @@ template state of the same structure (`init` with the same env, config and devic
 any pytree the env uses (MJX data, brax State) round-trips. Orbax writes to a temporary
 folder and renames it when complete (atomic); the last `keep` steps are kept. `restore`
 without a step takes the newest intact checkpoint (a damaged newer one, e.g. cut short by a
-crash or a full disk, is skipped with a one-line warning naming its folder). Single
-process; under jax.distributed each process writes its own `process_<i>` subfolder.
+crash or a full disk, is skipped with a one-line warning naming its folder). Under
+jax.distributed every process calls `save` and `restore` on the same folder: orbax writes
+each process's shards of the global arrays there (one checkpoint of the whole state) and
+reads back the shards each process holds.
 """
 
 from __future__ import annotations
@@ -27,13 +29,22 @@ import orbax.checkpoint as ocp
 
 from exojax.agents.ddpg.state import TrainState
 from exojax.config import ConfigError, to_dict
+from exojax.parallel import barrier, to_host
 
 
 def _dir(directory: str | Path) -> Path:
-    d = Path(directory).absolute()
-    if jax.process_count() > 1:
-        d = d / f"process_{jax.process_index()}"
-    return d
+    return Path(directory).absolute()
+
+
+def _multi() -> bool:
+    """Several processes: leaves stay global jax arrays (orbax writes and reads each process's shards)."""
+    return jax.process_count() > 1
+
+
+def _together(name: str) -> None:
+    """Several processes: wait for all, so that every one sees the folder in the same state (orbax's own
+    barriers inside a save or a restore must be reached in the same order by every process)."""
+    barrier(f"exojax checkpoint {name}")
 
 
 def _manager(directory: Path, keep: int | None = None, create: bool = False) -> ocp.CheckpointManager:
@@ -44,13 +55,14 @@ def _manager(directory: Path, keep: int | None = None, create: bool = False) -> 
 def _leaves(tree: Any) -> dict[str, np.ndarray]:
     # Zero-size leaves (e.g. MJX contact arrays of a model without contacts) are left out:
     # orbax cannot write them, and the template restores them exactly.
-    leaves = [np.asarray(x) for x in jax.tree.leaves(jax.device_get(tree))]
+    leaves = jax.tree.leaves(tree) if _multi() else [np.asarray(x) for x in jax.tree.leaves(jax.device_get(tree))]
     return {f"{i:05d}": x for i, x in enumerate(leaves) if x.size > 0}
 
 
 def latest_step(directory: str | Path) -> int | None:
     """Newest saved step (the state's iteration count) in `directory`, or None."""
     d = _dir(directory)
+    _together("lookup")
     if not d.is_dir():
         return None
     with _quiet_orbax():
@@ -66,7 +78,7 @@ def save(directory: str | Path, state: TrainState, *, config: Any = None, metric
     extra_meta: JSON-able values kept in the metadata under "extra".
     """
     d = _dir(directory)
-    step = int(np.asarray(jax.device_get(state.iteration)).reshape(-1)[0])
+    step = int(to_host(state.iteration).reshape(-1)[0])
     main = _leaves(state.replace(buffer=None))
     items: dict[str, Any] = {"state": ocp.args.StandardSave(main)}
     if save_buffer:
@@ -74,6 +86,7 @@ def save(directory: str | Path, state: TrainState, *, config: Any = None, metric
     for name, tree in (extras or {}).items():
         items[f"extra_{name}"] = ocp.args.StandardSave(_leaves(tree))
     meta = {"format": "exojax-ddpg-checkpoint", "version": 1, "step": step, "has_buffer": save_buffer,
+            "env_shards": int(np.shape(state.iteration)[0]),
             "config": to_dict(config) if config is not None else None,
             "metrics": [{k: _jsonable(v) for k, v in row.items()} for row in (metrics or [])],
             "extras": sorted(extras or {}), "extra": {k: _jsonable(v) for k, v in (extra_meta or {}).items()}}
@@ -103,6 +116,7 @@ def restore(directory: str | Path, template: TrainState, *, step: int | None = N
     naming the path when missing or unreadable (every step folder, when none is intact).
     """
     d = _dir(directory)
+    _together("restore")
     if not d.is_dir():
         raise FileNotFoundError(f"checkpoint folder {d} does not exist")
     with _quiet_orbax():
@@ -111,19 +125,30 @@ def restore(directory: str | Path, template: TrainState, *, step: int | None = N
         raise FileNotFoundError(f"no checkpoint step {step} in {d}")
     if not steps:
         raise FileNotFoundError(f"no checkpoint in {d}")
-    step, meta, loaded = _read_newest_intact(d, [step] if step is not None else steps, warn or _warn)
+    targets = {"state": _targets(template.replace(buffer=None)), "buffer": _targets(template.buffer)}
+    step, meta, loaded = _read_newest_intact(d, [step] if step is not None else steps, warn or _warn, targets)
     where = d / str(step)
     state = _fill(template.replace(buffer=None), loaded["state"], where, "state")
     buf = _fill(template.buffer, loaded["buffer"], where, "buffer") if meta.get("has_buffer") else template.buffer
     return state.replace(buffer=buf), meta
 
 
-def _read_newest_intact(d: Path, steps: list[int], warn: Callable[[str], None]) -> tuple[int, dict, dict]:
+def _targets(template: Any) -> dict[str, Any] | None:
+    """Several processes: the template's leaves as abstract global arrays (each process reads its shards)."""
+    if not _multi():
+        return None
+    leaves = jax.tree.leaves(template)
+    return {f"{i:05d}": jax.ShapeDtypeStruct(t.shape, t.dtype, sharding=t.sharding) for i, t in enumerate(leaves)
+            if np.prod(t.shape) > 0}
+
+
+def _read_newest_intact(d: Path, steps: list[int], warn: Callable[[str], None],
+                        targets: dict[str, Any] | None = None) -> tuple[int, dict, dict]:
     """(step, meta, arrays) of the first readable step of `steps`; warns about the damaged ones before it."""
     bad: list[str] = []
     for step in steps:
         try:
-            meta, loaded = _read(d, step)
+            meta, loaded = _read(d, step, targets or {})
         except ValueError as err:
             bad.append(str(err))
             continue
@@ -135,16 +160,19 @@ def _read_newest_intact(d: Path, steps: list[int], warn: Callable[[str], None]) 
     raise ConfigError(f"no intact checkpoint in {d}: " + "; ".join(bad))
 
 
-def _read(d: Path, step: int) -> tuple[dict, dict]:
-    """(meta, arrays) of one step; ValueError naming its folder when any part is damaged."""
+def _read(d: Path, step: int, targets: dict[str, Any]) -> tuple[dict, dict]:
+    """(meta, arrays) of one step; ValueError naming its folder when any part is damaged.
+
+    targets: per item, the abstract arrays to read into (several processes), else None.
+    """
     where = d / str(step)
     with _quiet_orbax():
         mgr = _manager(d)
         try:
             meta = mgr.restore(step, args=ocp.args.Composite(meta=ocp.args.JsonRestore()))["meta"]
-            items = {"state": ocp.args.StandardRestore()}
+            items = {"state": ocp.args.StandardRestore(targets.get("state"))}
             if meta.get("has_buffer"):
-                items["buffer"] = ocp.args.StandardRestore()
+                items["buffer"] = ocp.args.StandardRestore(targets.get("buffer"))
             loaded = mgr.restore(step, args=ocp.args.Composite(**items))
         except Exception as err:  # orbax raises many types for damaged files
             raise ConfigError(f"checkpoint {where} is unreadable or corrupt ({type(err).__name__}: "
@@ -210,9 +238,13 @@ def set_aside(directory: str | Path, above: int) -> list[Path]:
     collide with the steps the run saves again.
     """
     d = _dir(directory)
+    _together("set aside")
     with _quiet_orbax():
         newer = [s for s in _manager(d).all_steps() if s > above]
     moved = []
+    if jax.process_index() != 0:  # process 0 renames them; the others wait until it has
+        _together("set aside done")
+        return moved
     for s in sorted(newer):
         target = d / f"{s}.corrupt"
         n = 1
@@ -221,6 +253,7 @@ def set_aside(directory: str | Path, above: int) -> list[Path]:
             target = d / f"{s}.corrupt-{n}"
         (d / str(s)).rename(target)
         moved.append(target)
+    _together("set aside done")
     return moved
 
 
@@ -235,11 +268,11 @@ def _fill(template: Any, saved: dict[str, Any], where: Path, part: str) -> Any:
         if np.prod(t.shape) == 0:
             out.append(t)
             continue
-        v = np.asarray(saved[f"{i:05d}"])
-        if v.shape != t.shape or v.dtype != t.dtype:
+        v = saved[f"{i:05d}"]
+        if tuple(v.shape) != tuple(t.shape) or v.dtype != t.dtype:
             raise ConfigError(f"checkpoint {where}: {part} array {i} is {v.dtype}{list(v.shape)}, expected "
                               f"{t.dtype}{list(t.shape)} (different config or device count?)")
-        out.append(jax.device_put(v, t.sharding))
+        out.append(v if _multi() else jax.device_put(np.asarray(v), t.sharding))
     return jax.tree.unflatten(treedef, out)
 
 

@@ -20,6 +20,8 @@ from typing import Any
 import jax
 import numpy as np
 
+from exojax.parallel import to_host
+
 # Metrics that describe time, not learning: left out of reproducibility comparisons.
 TIMING_KEYS = ("wall_s", "env_steps_per_s", "updates_per_s", "eta_s")
 
@@ -51,13 +53,13 @@ class Tick:
 
 def iteration_of(state: Any) -> int:
     """Iterations done by a train state (every device and member holds the same count)."""
-    return int(np.asarray(jax.device_get(state.iteration)).reshape(-1)[0])
+    return int(to_host(state.iteration).reshape(-1)[0])
 
 
 def host_metrics(metrics: dict[str, jax.Array]) -> dict[str, Any]:
-    """Device-replicated metrics (leading device axis, maybe a member axis) -> device 0 on host."""
+    """Shard-replicated metrics (leading env-shard axis, maybe a member axis) -> env shard 0 on host."""
     out = {}
-    for k, v in jax.device_get(metrics).items():
+    for k, v in to_host(metrics).items():
         x = np.asarray(v)[0]
         out[k] = x.item() if x.ndim == 0 else x
     return out

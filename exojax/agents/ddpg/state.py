@@ -1,9 +1,10 @@
 """Train state pytrees, device layout, key streams and `init`.
 
-Every leaf of a `TrainState` carries a leading axis of local devices (the trainer is a
-`jax.pmap` over them; a sweep adds a member axis after it). Parameters, optimiser states,
-normaliser, hparams and counters are identical on every device; env states, OU noise,
-per-env exploration sigmas, n-step windows and replay-buffer shards differ per device.
+Every leaf of a `TrainState` carries a leading axis of env shards (the trainer is an SPMD
+program over a device mesh, `exojax.parallel`; a sweep adds a member axis after it).
+Parameters, optimiser states, normaliser, hparams and counters are identical on every env
+shard; env states, OU noise, per-env exploration sigmas, n-step windows and replay-buffer
+shards differ per shard.
 """
 
 from __future__ import annotations
@@ -22,8 +23,9 @@ from exojax.agents.ddpg import normalizer as norm_lib
 from exojax.agents.ddpg.config import Config
 from exojax.agents.ddpg.losses import optimizer
 from exojax.agents.wrappers import AutoResetWrapper, has_autoreset
+from exojax.parallel import ENVS, make_mesh, member_shards, per_block, spec, spmd, to_host
 
-AXIS = "devices"
+AXIS = ENVS
 # Key streams: fold_in(root, constant). Fixed constants (not a split count), so adding a new
 # consumer never shifts the others.
 STREAMS: dict[str, int] = {"init": 1, "env": 2, "explore": 3, "buffer": 4, "target_noise": 5, "sigma": 6}
@@ -64,37 +66,48 @@ class TrainState:
 
 @dataclasses.dataclass(frozen=True)
 class Layout:
-    """How the batch splits over devices."""
+    """How the batch splits over the device mesh: env shards (ENVS) x member groups (MEMBERS)."""
 
-    devices: tuple[Any, ...] | None  # None: every local device (pmap default, multi-host safe)
-    n_local: int
-    n_global: int
+    mesh: Any  # jax.sharding.Mesh of env_shards x member_groups devices
+    env_shards: int  # devices one member's envs, batch and buffer split over
+    member_groups: int  # devices the sweep members are spread over (1 for a single run)
     envs_per_device: int
     batch_per_device: int
     capacity_per_device: int
 
 
-def make_layout(config: Config, devices: Sequence[Any] | None = None) -> Layout:
-    """Split num_envs, batch_size and buffer_size over devices (each must divide evenly).
+def make_layout(config: Config, devices: Sequence[Any] | None = None, *, members: int | None = None,
+                member_groups: int | None = None) -> Layout:
+    """Split num_envs, batch_size and buffer_size over the env shards (each must divide evenly).
 
-    devices=None uses all local devices and, under `jax.distributed`, all processes'
-    devices (pmap's collectives span every host). An explicit list is single-process only.
+    devices=None uses every device of every process (under `jax.distributed` the mesh spans
+    the hosts); an explicit list is single-process only. A sweep of `members` spreads them
+    over `member_groups` device groups (default `exojax.parallel.member_shards`: members on
+    devices where the device count divides the member count) and splits each member's envs
+    over the rest; a single run (members=None) splits its envs over every device.
     """
     if devices is None:
-        n_local, n_global, devs = jax.local_device_count(), jax.device_count(), None
+        devs = tuple(jax.devices())
     else:
         devs = tuple(devices)
         if not devs:
             raise ValueError("devices must not be empty")
         if jax.process_count() > 1:
             raise ValueError("an explicit device list is single-process only; use devices=None with jax.distributed")
-        n_local = n_global = len(devs)
+    n = len(devs)
+    if members is None:
+        groups = 1
+    else:
+        groups = member_shards(members, n) if member_groups is None else member_groups
+        if groups < 1 or n % groups or members % groups:
+            raise ValueError(f"member_groups = {groups} must divide both the {members} members and the {n} devices")
+    shards = n // groups
     for name in ("num_envs", "batch_size", "buffer_size"):
         v = getattr(config, name)
-        if v % n_global:
-            raise ValueError(f"{name} = {v} must be a multiple of the device count {n_global}")
-    return Layout(devs, n_local, n_global, config.num_envs // n_global, config.batch_size // n_global,
-                  config.buffer_size // n_global)
+        if v % shards:
+            raise ValueError(f"{name} = {v} must be a multiple of the {shards} devices it is split over")
+    return Layout(make_mesh(shards, groups, devs), shards, groups, config.num_envs // shards,
+                  config.batch_size // shards, config.buffer_size // shards)
 
 
 def prepare_env(env: Any) -> Any:
@@ -143,7 +156,7 @@ def strong(tree: Any) -> Any:
 
 
 def init_device(env: Any, config: Config, lay: Layout, key: jax.Array, hparams: dict[str, jax.Array]) -> TrainState:
-    """One device's (one member's) initial train state; call inside pmap over AXIS."""
+    """One env shard's (one member's) initial train state; runs inside the SPMD program over AXIS."""
     dev = jax.lax.axis_index(AXIS)
     streams = {name: jax.random.fold_in(key, c) for name, c in STREAMS.items()}
     obs_size, action_size = env_sizes(env)
@@ -176,16 +189,14 @@ def init_device(env: Any, config: Config, lay: Layout, key: jax.Array, hparams: 
 
 
 def init(env: Any, config: Config, seed: int | jax.Array, *, devices: Sequence[Any] | None = None) -> TrainState:
-    """Initial train state for `seed`, replicated / sharded over the devices (leading axis)."""
+    """Initial train state for `seed`: leaves (env shards, ...), split over the mesh's ENVS axis."""
     env = prepare_env(env)
     lay = make_layout(config, devices)
-    key = root_key(seed)
-    fn = jax.pmap(lambda k, hp: init_device(env, config, lay, k, hp), axis_name=AXIS, devices=lay.devices)
-    keys = jnp.broadcast_to(key, (lay.n_local,) + key.shape)
-    hp = jax.tree.map(lambda v: jnp.broadcast_to(v, (lay.n_local,)), hparams_of(config))
-    return fn(keys, hp)
+    fn = spmd(per_block(lambda k, hp: init_device(env, config, lay, k, hp), inputs=0), lay.mesh,
+              in_specs=(spec(), spec()), out_specs=spec(ENVS))
+    return fn(np.asarray(root_key(seed)), {k: np.asarray(v) for k, v in hparams_of(config).items()})
 
 
 def unreplicate(tree: Any) -> Any:
-    """Device 0's copy of a replicated pytree, as host numpy arrays."""
-    return jax.tree.map(lambda x: np.asarray(x[0]), jax.device_get(tree))
+    """Env shard 0's copy of a replicated pytree, as host numpy arrays (on every process)."""
+    return jax.tree.map(lambda x: x[0], to_host(tree))

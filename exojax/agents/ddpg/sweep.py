@@ -3,7 +3,9 @@
 Members share every structural setting of `config` (widths, num_envs, batch, ...); each has
 its own seed and its own values of the `SWEEPABLE` scalars (actor_lr, critic_lr, gamma,
 tau, noise_sigma, target_noise, target_noise_clip), which live as arrays in
-`TrainState.hparams`. The chunk is `pmap(vmap(chunk))`: leaves carry (device, member, ...).
+`TrainState.hparams`. The chunk is one SPMD program of `vmap(chunk)` over the (ENVS, MEMBERS)
+device mesh: leaves carry (env shard, member, ...); members sit on devices where the device
+count divides the member count (`exojax.parallel.member_shards`), else their envs are split.
 Member i's result equals training `config.replace(**hparams_i)` with seed_i alone up to
 float rounding (vmapped matmuls may sum in another order; see tests/test_ddpg_sweep.py).
 """
@@ -19,7 +21,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from exojax.agents.ddpg.config import SWEEPABLE, Config
-from exojax.agents.ddpg.state import AXIS, Params, TrainState, init_device, make_layout, prepare_env, root_key
+from exojax.agents.ddpg.state import Params, TrainState, init_device, make_layout, prepare_env, root_key
+from exojax.parallel import ENVS, MEMBERS, per_block, spec, spmd, to_host
 from exojax.agents.ddpg.loop import default_chunk_iterations, run_chunks, timing
 from exojax.agents.ddpg.train import TrainChunk, chunk_body
 
@@ -47,27 +50,33 @@ def member_hparams(config: Config, n: int, hparams: dict[str, Sequence[float] | 
 
 
 def init_sweep(env: Any, config: Config, seeds: Sequence[int], hparams: dict[str, Any] | None = None, *,
-               devices: Sequence[Any] | None = None) -> TrainState:
-    """Initial states of all members: leaves (local devices, members, ...)."""
+               devices: Sequence[Any] | None = None, member_groups: int | None = None) -> TrainState:
+    """Initial states of all members: leaves (env shards, members, ...) over the mesh's (ENVS, MEMBERS) axes.
+
+    member_groups: how many device groups the members are spread over (default
+    `exojax.parallel.member_shards`); the chunk must be made with the same value.
+    """
     env = prepare_env(env)
-    lay = make_layout(config, devices)
     n = len(seeds)
     if n < 1:
         raise ValueError("a sweep needs at least one seed")
-    keys = jnp.stack([root_key(s) for s in seeds])
+    lay = make_layout(config, devices, members=n, member_groups=member_groups)
+    keys = np.stack([np.asarray(root_key(s)) for s in seeds])
     hp = member_hparams(config, n, hparams)
-    fn = jax.pmap(jax.vmap(lambda k, h: init_device(env, config, lay, k, h)), axis_name=AXIS, devices=lay.devices)
-    rep = lambda x: jnp.broadcast_to(x, (lay.n_local,) + x.shape)  # noqa: E731
-    return fn(rep(keys), jax.tree.map(lambda v: rep(jnp.asarray(v)), hp))
+    members = jax.vmap(lambda k, h: init_device(env, config, lay, k, h))
+    fn = spmd(per_block(members, inputs=0), lay.mesh, in_specs=(spec(MEMBERS), spec(MEMBERS)),
+              out_specs=spec(ENVS, MEMBERS))
+    return fn(keys, hp)
 
 
-def make_sweep_chunk(env: Any, config: Config, iterations: int, *, devices: Sequence[Any] | None = None) -> TrainChunk:
-    """Compiled `chunk(state) -> (state, metrics)` over all members; metrics leaves (devices, members)."""
+def make_sweep_chunk(env: Any, config: Config, iterations: int, *, members: int,
+                     devices: Sequence[Any] | None = None, member_groups: int | None = None) -> TrainChunk:
+    """Compiled `chunk(state) -> (state, metrics)` over all `members`; metrics leaves (env shards, members)."""
     env = prepare_env(env)
-    lay = make_layout(config, devices)
+    lay = make_layout(config, devices, members=members, member_groups=member_groups)
     counter = [0]
-    fn = jax.pmap(jax.vmap(chunk_body(env, config, lay, iterations, counter)), axis_name=AXIS, devices=lay.devices,
-                  donate_argnums=0)
+    fn = spmd(per_block(jax.vmap(chunk_body(env, config, lay, iterations, counter))), lay.mesh,
+              in_specs=spec(ENVS, MEMBERS), out_specs=spec(ENVS, MEMBERS), donate_argnums=0)
     return TrainChunk(fn, counter, iterations, lay)
 
 
@@ -100,8 +109,8 @@ class SweepResult:
 
 def sweep(env: Any, config: Config, *, seeds: Sequence[int], num_env_steps: int,
           hparams: dict[str, Any] | None = None, iterations_per_chunk: int | None = None,
-          devices: Sequence[Any] | None = None, progress_fn: Callable[[dict[str, Any]], None] | None = None
-          ) -> SweepResult:
+          devices: Sequence[Any] | None = None, progress_fn: Callable[[dict[str, Any]], None] | None = None,
+          member_groups: int | None = None) -> SweepResult:
     """Train every member (seed_i, hparams_i) for `num_env_steps` env steps each, in one program.
 
     progress_fn(row) gets each chunk's row: (members,) arrays plus the timing fields, whose
@@ -110,13 +119,14 @@ def sweep(env: Any, config: Config, *, seeds: Sequence[int], num_env_steps: int,
     env = prepare_env(env)
     seeds = [int(s) for s in seeds]
     hp = member_hparams(config, len(seeds), hparams)
-    state = init_sweep(env, config, seeds, hp, devices=devices)
+    state = init_sweep(env, config, seeds, hp, devices=devices, member_groups=member_groups)
     total = math.ceil(num_env_steps / config.num_envs)
     chunks: dict[int, TrainChunk] = {}
 
     def chunk(n: int) -> TrainChunk:
         if n not in chunks:  # a shorter last chunk is a second program
-            chunks[n] = make_sweep_chunk(env, config, n, devices=devices)
+            chunks[n] = make_sweep_chunk(env, config, n, members=len(seeds), devices=devices,
+                                         member_groups=member_groups)
         return chunks[n]
 
     history: list[dict[str, Any]] = []
@@ -128,5 +138,5 @@ def sweep(env: Any, config: Config, *, seeds: Sequence[int], num_env_steps: int,
         if progress_fn is not None:
             progress_fn(row)
     state = loop.state
-    params = jax.tree.map(lambda x: np.asarray(x[0]), jax.device_get(state.params))
+    params = jax.tree.map(lambda x: x[0], to_host(state.params))
     return SweepResult(config=config, seeds=seeds, hparams=hp, metrics=history, params=params, state=state)

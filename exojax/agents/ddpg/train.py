@@ -4,8 +4,9 @@ One *iteration* steps every env once with the noisy policy (uniform random actio
 warm-up), inserts the transitions into the replay buffer, updates the observation
 normaliser, then runs `updates_per_iteration` gradient updates (a `lax.scan`, each update
 samples its own batch). A *chunk* is `iterations` iterations under `lax.scan`, compiled
-once as a `jax.pmap` over the devices: envs, buffer shards and per-device RNG (fold_in of
-the device index) are split; gradients are pmean-ed, so parameters stay identical. The host
+once as one SPMD program over the device mesh (`exojax.parallel.spmd`): envs, buffer shards
+and per-shard RNG (fold_in of the shard index) are split; gradients are pmean-ed, so
+parameters stay identical. The host
 sees the train state again only between chunks (progress, logging, checkpoints), in the
 host loop of `exojax.agents.ddpg.loop.run_chunks`.
 """
@@ -28,12 +29,13 @@ from exojax.agents.ddpg import distributional, losses, networks, noise, nstep, s
 from exojax.agents.ddpg import normalizer as norm_lib
 from exojax.agents.ddpg.config import Config
 from exojax.agents.ddpg.loop import default_chunk_iterations, run_chunks, timing
+from exojax.parallel import ENVS, per_block, spec, spmd
 from exojax.agents.ddpg.state import (AXIS, Layout, Params, TrainState, env_sizes, init, make_layout, modules,
                                       prepare_env, strong, unreplicate)
 
 def make_iteration(env: Any, config: Config, lay: Layout, trace_counter: list[int] | None = None
                    ) -> Callable[[TrainState], tuple[TrainState, dict[str, jax.Array]]]:
-    """One iteration for one device (and one sweep member); runs inside pmap over AXIS."""
+    """One iteration for one env shard (and one sweep member); runs inside the SPMD program over AXIS."""
     obs_size, action_size = env_sizes(env)
     actor, critic = modules(config, action_size)
     clip = config.obs_clip
@@ -252,8 +254,8 @@ def make_train_chunk(env: Any, config: Config, iterations: int, *, devices: Sequ
     env = prepare_env(env)
     lay = make_layout(config, devices)
     counter = [0]
-    fn = jax.pmap(chunk_body(env, config, lay, iterations, counter), axis_name=AXIS, devices=lay.devices,
-                  donate_argnums=0)
+    fn = spmd(per_block(chunk_body(env, config, lay, iterations, counter)), lay.mesh, in_specs=spec(ENVS),
+              out_specs=spec(ENVS), donate_argnums=0)
     return TrainChunk(fn, counter, iterations, lay)
 
 
