@@ -109,7 +109,7 @@ def child(config_path: str, devices: int) -> list[dict]:
         del chunk, state
 
     seeds = [0, 1, 2]
-    chunk = ddpg.make_sweep_chunk(env, agent, ITERATIONS)
+    chunk = ddpg.make_sweep_chunk(env, agent, ITERATIONS, members=len(seeds))
     state = ddpg.init_sweep(env, agent, seeds)
     first, per_call, cpu, _ = _time(chunk, state)
     row("sweep3", first, per_call, cpu, agent.updates_per_iteration, members=len(seeds))

@@ -5,7 +5,7 @@ the user's PD law per substep, observation, reward, metrics and auto-reset (a fr
 `reset` computed for every env every step, kept where an episode ended). The bare rate is
 the physics benchmark's MJX steps/s divided by `n_substeps` (the same physics per control
 step, nothing else), so `env / bare` is the env's own overhead. Both split the batch over
-the host devices with pmap; each measurement runs in its own subprocess under a timeout.
+the host devices (one SPMD program); each measurement runs in its own subprocess under a timeout.
 
 Run: `exojax bench env [--quick]` or `python -m exojax.bench.env`.
 """
@@ -37,6 +37,7 @@ def measure_env(batch: int, nsteps: int, repeats: int = 2, drive: str = "torque"
     from exojax.sim.env_config import EnvConfig, UserConfig
     from exojax.sim.model import ModelConfig
     from exojax.agents.wrappers import AutoResetWrapper
+    from exojax.parallel import ENVS, make_mesh, per_block, spec, spmd
 
     cfg = EnvConfig(drive=drive, model=ModelConfig(physics_dt=physics_dt), user=UserConfig(update_dt=update_dt))
     env = AutoResetWrapper(ExoGaitEnv(cfg))
@@ -53,8 +54,9 @@ def measure_env(batch: int, nsteps: int, repeats: int = 2, drive: str = "torque"
             return (jax.vmap(env.step)(s, a), k), None
         return jax.lax.scan(body, (state, key), None, length=nsteps)[0]
 
-    reset = jax.pmap(jax.vmap(env.reset), devices=devices[:ndev])
-    fn = jax.pmap(rollout, devices=devices[:ndev])
+    mesh = make_mesh(ndev, 1, devices[:ndev])
+    reset = spmd(per_block(jax.vmap(env.reset)), mesh, in_specs=spec(ENVS), out_specs=spec(ENVS))
+    fn = spmd(per_block(rollout), mesh, in_specs=(spec(ENVS), spec(ENVS)), out_specs=spec(ENVS))
     state = reset(keys)
     key = jax.random.split(jax.random.PRNGKey(1), ndev)
     t0 = time.perf_counter()
@@ -98,7 +100,7 @@ def run(quick: bool = False, timeout: float = 240.0, log=print) -> str:
         "## Env: full exo gait env vs bare physics (control steps/s)",
         "",
         f"{nsteps} control steps per call, random actions in [-1, 1], auto-reset on; bare = MJX "
-        "physics steps/s / n_substeps on the same model. Batch split over the host devices (pmap).",
+        "physics steps/s / n_substeps on the same model. Batch split over the host devices (one SPMD program).",
         "",
         "| batch | env steps/s | env compile s | bare physics control-steps/s | env / bare | devices |",
         "|---|---|---|---|---|---|",

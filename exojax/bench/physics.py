@@ -1,7 +1,7 @@
 """Physics benchmark: MJX steps/s of the exo model vs native MuJoCo on the same MJCF.
 
 MJX: `jit(vmap(lax.scan(mjx.step)))` per XLA host device, the batch split over
-`jax.local_devices()` with `pmap` (one CPU device uses about one core); compile time is
+`jax.local_devices()` in one SPMD program (one CPU device uses about one core); compile time is
 reported separately. Native: a single-thread `mj_step` loop and `mujoco.rollout` with one
 MjData per thread. Each MJX measurement runs in its own subprocess under a timeout (a
 batch-1024 MJX run once hung here), so one hang costs one table cell, not the run.
@@ -52,6 +52,7 @@ def measure_mjx(overrides: dict, batch: int, nsteps: int, repeats: int = 2) -> M
     """MJX physics steps/s for `batch` envs (in this process: jax must not be configured yet)."""
     import jax
     import numpy as np
+    from exojax.parallel import ENVS, make_mesh, per_block, spec, spmd
     from mujoco import mjx
 
     from exojax.sim.model import ModelConfig, build_model
@@ -71,7 +72,7 @@ def measure_mjx(overrides: dict, batch: int, nsteps: int, repeats: int = 2) -> M
     ctrl = np.zeros((ndev, per, model.mj_model.nu), np.float32)
     for s in ("r", "l"):
         ctrl[..., model.exo_actuator[s]] = rng.normal(0, 10, size=(ndev, per, 3))
-    # host numpy leaves (uncommitted): pmap shards them over the devices itself
+    # host numpy leaves (uncommitted): the program shards them over the devices itself
     batched = jax.tree.map(lambda x: np.array(np.broadcast_to(np.asarray(x), (ndev, per) + x.shape)), d0)
     batched = batched.replace(qpos=qpos.astype(np.float32), ctrl=ctrl)
 
@@ -82,7 +83,7 @@ def measure_mjx(overrides: dict, batch: int, nsteps: int, repeats: int = 2) -> M
             return jax.lax.scan(body, d, None, length=nsteps)[0]
         return jax.vmap(one)(d)
 
-    fn = jax.pmap(per_device, devices=devices[:ndev])
+    fn = spmd(per_block(per_device), make_mesh(ndev, 1, devices[:ndev]), in_specs=spec(ENVS), out_specs=spec(ENVS))
     t0 = time.perf_counter()
     d = fn(batched)  # compile + first run; the output feeds back, so nothing recompiles
     jax.block_until_ready(d.qpos)
@@ -177,7 +178,7 @@ def run(quick: bool = False, timeout: float = 240.0, log=print) -> str:
         "## Physics: MJX vs native MuJoCo (exo model, default config)",
         "",
         f"{nsteps} physics steps per call (dt 5 ms, implicitfast, Newton 4 / ls 8 unless noted); "
-        "MJX batch split over the host devices with pmap; steps/s summed over the batch.",
+        "MJX batch split over the host devices (one SPMD program); steps/s summed over the batch.",
         "",
         "| batch | MJX steps/s | MJX devices | MJX compile s | native rollout 2 threads steps/s | "
         "native 1-thread mj_step steps/s | MJX / rollout |",

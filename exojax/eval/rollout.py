@@ -3,7 +3,7 @@
 Every episode: `env.reset_to(spec, key)` then a `lax.scan` over the longest episode of the
 batch; each episode stops counting after its own end (time limit or failure) and its state
 is frozen there (no auto-reset), so the scan length only costs compute, never changes a
-number. Episodes run as `pmap` over the local devices of `vmap` over a batch (`Rollout`, built
+number. Episodes run as one SPMD program over the local devices of `vmap` over a batch (`Rollout`, built
 once and callable with any controller params); the protocol is cut into equal batches (the
 last one padded with repeats of its final episode, then dropped), so one program serves
 every batch. Episode i's reset noise comes from `fold_in(PRNGKey(seed), i)`: results do not
@@ -41,6 +41,7 @@ import numpy as np
 
 from exojax.eval.controllers import Controller
 from exojax.eval.protocol import Protocol
+from exojax.parallel import ENVS, make_mesh, spec, spmd
 from exojax.sim.env import EpisodeSpec
 from exojax.sim.observation import JOINTS, feature_indices
 
@@ -241,7 +242,8 @@ def _summarise(acc: dict[str, np.ndarray], joints: tuple[str, ...]) -> dict[str,
 class Rollout:
     """The batched rollout of a fixed set of episodes, prepared once and run with any controller params.
 
-    One `pmap` of `vmap` of the episode, built here and kept: every call with same-shaped
+    One SPMD program (`exojax.parallel.spmd`) of `vmap` of the episode over this process's
+    devices, built here and kept: every call with same-shaped
     params reuses the compiled program (the training-time validation calls it after every
     evaluation point with the actor of the moment). `trace_count` says how often the
     episode was traced (1 after any number of calls with same-shaped params).
@@ -267,9 +269,18 @@ class Rollout:
             self._traces[0] += 1  # Python side effect: runs once per trace, never per step
             return controller_fn(params, obs, state)
 
-        episode = make_episode_fn(env, counted, length, record_qpos=record_qpos)
-        p_axis = 0 if params_per_episode else None
-        self._fn = jax.pmap(jax.vmap(episode, in_axes=(p_axis, 0, 0)), in_axes=(p_axis, 0, 0), devices=devices)
+        episode = jax.vmap(make_episode_fn(env, counted, length, record_qpos=record_qpos),
+                           in_axes=(0 if params_per_episode else None, 0, 0))
+
+        def block(params: Any, specs: Any, keys: Any) -> Any:  # one device's batch: drop / restore its axis
+            first = lambda tree: jax.tree_util.tree_map(lambda x: x[0], tree)  # noqa: E731
+            out = episode(first(params) if params_per_episode else params, first(specs), first(keys))
+            return jax.tree_util.tree_map(lambda x: x[None], out)
+
+        # This process's devices only: an evaluation is one process's work, also in a multi-process run.
+        p_spec = spec(ENVS) if params_per_episode else spec()
+        self._fn = spmd(block, make_mesh(self.n_dev, 1, devices), in_specs=(p_spec, spec(ENVS), spec(ENVS)),
+                        out_specs=spec(ENVS))
         key_index = np.arange(n) if key_index is None else np.asarray(key_index)
         self.keys = np.asarray(episode_keys(seed, int(key_index.max()) + 1))[key_index]
 

@@ -2,7 +2,7 @@
 
 Members share every structural setting (network widths, num_envs, batch, env, ...); each has
 its own seed and its own values of the scalars in `ddpg.SWEEPABLE` (carried as arrays in
-the train state, so the chunk is one `pmap(vmap(chunk))`). The roles live in their own
+the train state, so the chunk is one SPMD program of `vmap(chunk)`). The roles live in their own
 modules: `sweep_grid` (seeds, grid, members), `sweep_folder` (folder rules, resume),
 `sweep_train` (training, periodic checkpoints of the whole sweep), `sweep_export` (each
 member's checkpoint, policy and evaluation), `sweep_ensemble` (`--ensemble`) and

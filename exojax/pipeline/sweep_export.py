@@ -12,9 +12,9 @@ from exojax.pipeline.training_attempt import TrainingAttempt, member_tree
 def export_members(attempt: TrainingAttempt, state: Any) -> None:
     """Give every member folder its own checkpoint (single-run layout) and policy/, as `exojax train` does."""
     import jax
-    import numpy as np
 
     from exojax.agents import ddpg
+    from exojax.parallel import to_host
 
     cfg = attempt.cfg
     for i, m in enumerate(attempt.members):
@@ -24,10 +24,10 @@ def export_members(attempt: TrainingAttempt, state: Any) -> None:
         if ddpg.latest_step(ckdir) != step:  # a resumed sweep may have saved it before it stopped
             ddpg.save(ckdir, mstate, config=m.cfg.agent, metrics=m.rows, keep=cfg.train.keep_checkpoints,
                       save_buffer=cfg.train.save_buffer, **(m.val.checkpoint_args() if m.val is not None else {}))
+        params = ddpg.unreplicate(mstate.params)  # gathered on every process (collectives: all take part)
+        env_steps = int(to_host(mstate.env_steps).reshape(-1)[0])
         if not attempt.writer:  # the checkpoint above is every process's; the files below are process 0's
             continue
-        params = ddpg.unreplicate(mstate.params)
-        env_steps = int(np.asarray(jax.device_get(mstate.env_steps)).reshape(-1)[0])
         mstep, selected, extra = step, None, {}
         if m.val is not None:
             params, mstep, env_steps, selected = m.val.export_choice(params, step, env_steps)

@@ -83,6 +83,8 @@ def run(args: argparse.Namespace) -> int:
                                       stop_after=args.stop_after, progress=args.progress, argv=argv)
         except KeyboardInterrupt:
             return 130
+    if not runs.writes_here():
+        return 0
     print(f"run folder: {result.run_dir}  ({result.env_steps:,d}/{result.total_env_steps:,d} env steps, "
           f"{'complete' if result.complete else 'stopped'})")
     if args.evaluate and result.complete:

@@ -1,4 +1,5 @@
-"""The fine-tuning program: `init`, `make_chunk` (updates fused under lax.scan, pmapped), `gradient_stats`.
+"""The fine-tuning program: `init`, `make_chunk` (updates fused under lax.scan, one SPMD program over the
+host devices), `gradient_stats`.
 
 The actor is any `apply_fn(params, obs) -> action`; the env any brax `Env` whose step is
 differentiable (MJX is JAX). One update, on every device:
@@ -19,14 +20,16 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 import optax
 from brax.envs.base import Env
 from flax import struct
 
 from exojax.agents.apg.config import Config
 from exojax.agents.wrappers import AutoResetWrapper, has_autoreset
+from exojax.parallel import ENVS, make_mesh, per_block, spec, spmd
 
-AXIS = "devices"
+AXIS = ENVS
 ApplyFn = Callable[[Any, jax.Array], jax.Array]
 # loss_fn(state after a step) -> (per-step objectives, shape (k,) or scalar, {name: per-step metric})
 LossFn = Callable[[Any], tuple[jax.Array, dict[str, jax.Array]]]
@@ -121,13 +124,14 @@ def init(env: Any, apply_fn: ApplyFn, params: Any, config: Config, *, seed: int,
     root = jax.random.PRNGKey(seed)
 
     def one(dev_index):
-        k_reset, k_spread = jax.random.split(jax.random.fold_in(root, dev_index))
+        k_reset, k_spread = jax.random.split(jax.random.fold_in(root, dev_index))  # the device's own streams
         states = jax.vmap(env.reset)(jax.random.split(k_reset, per))
         states = spread(env, apply_fn, params, states, k_spread, spread_steps)
         return State(params=params, opt_state=optimizer(config).init(params), env_state=states,
                      iteration=jnp.zeros((), jnp.int32))
 
-    return jax.pmap(one, axis_name=AXIS, devices=devs)(jnp.arange(len(devs)))
+    fn = spmd(per_block(one), make_mesh(len(devs), 1, devs), in_specs=spec(AXIS), out_specs=spec(AXIS))
+    return fn(np.arange(len(devs), dtype=np.int32))
 
 
 def rollout(env: Any, apply_fn: ApplyFn, loss_fn: LossFn, params: Any, state: Any, horizon: int,
@@ -223,7 +227,8 @@ def make_chunk(env: Any, apply_fn: ApplyFn, loss_fn: LossFn, config: Config, upd
         return st, out
 
     devs = jax.local_devices() if devices is None else list(devices)
-    return jax.pmap(chunk, axis_name=AXIS, devices=devs, donate_argnums=0)
+    return spmd(per_block(chunk), make_mesh(len(devs), 1, devs), in_specs=spec(AXIS), out_specs=spec(AXIS),
+                donate_argnums=0)
 
 
 def gradient_stats(env: Any, apply_fn: ApplyFn, loss_fn: LossFn, params: Any, states: Any,

@@ -19,10 +19,11 @@ Envs: a single (unbatched) brax Env; the trainer vmaps it and puts
 `exojax.agents.wrappers.AutoResetWrapper` on top if it is missing. Time-limit truncation
 (`info["truncation"]`) bootstraps, termination does not.
 
-Devices: the chunk is a `jax.pmap` over all local devices (and, under `jax.distributed`,
-its collectives span every process: call `jax.distributed.initialize()` first and run
-the same program on each host). num_envs, batch_size and buffer_size split evenly
-over the global device count; gradients are pmean-ed so params stay identical.
+Devices: the chunk is one SPMD program (`jax.jit` of `jax.shard_map`, `exojax.parallel`)
+over a mesh of every device (under `jax.distributed` every process's: call
+`exojax.parallel.join` first and run the same program on each host). num_envs, batch_size
+and buffer_size split evenly over the env shards; gradients are pmean-ed so params stay
+identical. A sweep places its members on devices where the device count divides them.
 """
 
 from exojax.agents.ddpg.checkpoint import latest_step, restore, save

@@ -134,9 +134,7 @@ def restore(directory: str | Path, template: TrainState, *, step: int | None = N
 
 
 def _targets(template: Any) -> dict[str, Any] | None:
-    """Several processes: the template's leaves as abstract global arrays (each process reads its shards)."""
-    if not _multi():
-        return None
+    """The template's leaves as abstract arrays on its devices (each process reads its own shards)."""
     leaves = jax.tree.leaves(template)
     return {f"{i:05d}": jax.ShapeDtypeStruct(t.shape, t.dtype, sharding=t.sharding) for i, t in enumerate(leaves)
             if np.prod(t.shape) > 0}
