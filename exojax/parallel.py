@@ -99,6 +99,12 @@ def spmd(fn: Callable[..., Any], mesh: Mesh, in_specs: Any, out_specs: Any,
     return jax.jit(mapped, donate_argnums=donate_argnums)
 
 
+def host_inputs(tree: Any) -> Any:
+    """Leaves as host numpy arrays, the same value on every process (a process's own device arrays cannot enter
+    a program over every process's devices); traced leaves (under jax.eval_shape) pass through."""
+    return jax.tree.map(lambda x: x if isinstance(x, jax.core.Tracer) else np.asarray(x), tree)
+
+
 def to_host(tree: Any) -> Any:
     """Every leaf as a whole host numpy array, wherever its shards live (every process gets all of it)."""
     def one(x: Any) -> np.ndarray:

@@ -276,7 +276,9 @@ def test_sweep_with_c51_equals_members_one_by_one():
     env = ProbeEnv("action_reward")
     hp = {"critic_lr": [1e-3, 3e-3], "gamma": [0.9, 0.5]}
     res = ddpg.sweep(env, cfg, seeds=[0, 1], hparams=hp, num_env_steps=80, iterations_per_chunk=10)
-    one = ddpg.train(env, cfg.replace(critic_lr=3e-3, gamma=0.5), seed=1, num_env_steps=80, iterations_per_chunk=10)
+    # 2 members on 2 devices: one member per device, so member 1 is its run on one device
+    one = ddpg.train(env, cfg.replace(critic_lr=3e-3, gamma=0.5), seed=1, num_env_steps=80, iterations_per_chunk=10,
+                     devices=jax.devices()[:1])
     for a, b in zip(jax.tree.leaves(res.member_params(1)), jax.tree.leaves(one.params)):
         np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-5)  # vmapped matmuls: float32 rounding
     for k in ("q_mean", "critic_loss"):

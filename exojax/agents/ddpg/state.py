@@ -23,7 +23,7 @@ from exojax.agents.ddpg import normalizer as norm_lib
 from exojax.agents.ddpg.config import Config
 from exojax.agents.ddpg.losses import optimizer
 from exojax.agents.wrappers import AutoResetWrapper, has_autoreset
-from exojax.parallel import ENVS, make_mesh, member_shards, per_block, spec, spmd, to_host
+from exojax.parallel import ENVS, host_inputs, make_mesh, member_shards, per_block, spec, spmd, to_host
 
 AXIS = ENVS
 # Key streams: fold_in(root, constant). Fixed constants (not a split count), so adding a new
@@ -194,7 +194,7 @@ def init(env: Any, config: Config, seed: int | jax.Array, *, devices: Sequence[A
     lay = make_layout(config, devices)
     fn = spmd(per_block(lambda k, hp: init_device(env, config, lay, k, hp), inputs=0), lay.mesh,
               in_specs=(spec(), spec()), out_specs=spec(ENVS))
-    return fn(np.asarray(root_key(seed)), {k: np.asarray(v) for k, v in hparams_of(config).items()})
+    return fn(*host_inputs((root_key(seed), hparams_of(config))))
 
 
 def unreplicate(tree: Any) -> Any:

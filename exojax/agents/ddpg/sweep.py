@@ -21,7 +21,7 @@ import numpy as np
 
 from exojax.agents.ddpg.config import SWEEPABLE, Config
 from exojax.agents.ddpg.state import Params, TrainState, init_device, make_layout, prepare_env, root_key
-from exojax.parallel import ENVS, MEMBERS, per_block, spec, spmd, to_host
+from exojax.parallel import ENVS, MEMBERS, host_inputs, per_block, spec, spmd, to_host
 from exojax.agents.ddpg.loop import default_chunk_iterations, run_chunks, timing
 from exojax.agents.ddpg.train import TrainChunk, chunk_body
 
@@ -60,12 +60,12 @@ def init_sweep(env: Any, config: Config, seeds: Sequence[int], hparams: dict[str
     if n < 1:
         raise ValueError("a sweep needs at least one seed")
     lay = make_layout(config, devices, members=n, member_groups=member_groups)
-    keys = np.stack([np.asarray(root_key(s)) for s in seeds])
+    keys = jnp.stack([root_key(s) for s in seeds])
     hp = member_hparams(config, n, hparams)
     members = jax.vmap(lambda k, h: init_device(env, config, lay, k, h))
     fn = spmd(per_block(members, inputs=0), lay.mesh, in_specs=(spec(MEMBERS), spec(MEMBERS)),
               out_specs=spec(ENVS, MEMBERS))
-    return fn(keys, hp)
+    return fn(*host_inputs((keys, hp)))
 
 
 def make_sweep_chunk(env: Any, config: Config, iterations: int, *, members: int,
