@@ -17,6 +17,7 @@ import math
 from typing import Any, Callable, Sequence
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 from exojax.agents.ddpg.config import SWEEPABLE, Config
