@@ -60,9 +60,10 @@ def checkpoint_arrays(run_dir: Path) -> list[np.ndarray]:
     from exojax.agents import ddpg
     from exojax.experiment import make_env
     from exojax.pipeline import runs
+    from exojax.pipeline.policy_io import restore_template
 
     cfg = runs.read_config(run_dir)
     env = make_env(cfg.env)
-    template = jax.eval_shape(lambda: ddpg.init(env, cfg.agent, cfg.seed))
+    template = restore_template(cfg, env, run_dir / runs.CHECKPOINTS)
     state, _ = ddpg.restore(run_dir / runs.CHECKPOINTS, template)
     return [np.asarray(x) for x in jax.tree.leaves(state) if isinstance(x, jax.Array)]

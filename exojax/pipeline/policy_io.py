@@ -88,6 +88,24 @@ def export_safely(params: Any, cfg: ExperimentConfig, env: Any, folder: str | Pa
     return policy_write.write_safely(folder, manifest, arrays, force=force)
 
 
+def restore_template(cfg: ExperimentConfig, env: Any, checkpoint_dir: str | Path, step: int | None = None) -> Any:
+    """The shape of a run's train state as its checkpoint holds it (`jax.eval_shape` of `ddpg.init`: nothing runs).
+
+    The checkpoint's own env-shard count sets the leading axis (a sweep member placed on one
+    device has 1); a checkpoint that does not record it split its envs over every device.
+    """
+    import jax
+
+    from exojax.agents import ddpg
+    from exojax.agents.ddpg.checkpoint import load_meta
+
+    shards = int(load_meta(checkpoint_dir, step).get("env_shards", jax.device_count()))
+    if shards > jax.local_device_count():
+        raise ConfigError(f"checkpoint {checkpoint_dir} splits its envs over {shards} devices, this process has "
+                          f"{jax.local_device_count()}: run with EXOJAX_HOST_DEVICES={shards} to read it")
+    return jax.eval_shape(lambda: ddpg.init(env, cfg.agent, cfg.seed, devices=jax.local_devices()[:shards]))
+
+
 def restore_params(cfg: ExperimentConfig, env: Any, checkpoint_dir: str | Path, *, step: int | None = None
                    ) -> tuple[Any, int, int]:
     """(params of device 0 as numpy, iteration, env_steps) of a checkpoint (default: the latest), without compiling.
@@ -95,7 +113,6 @@ def restore_params(cfg: ExperimentConfig, env: Any, checkpoint_dir: str | Path, 
     The restore template is the *shape* of `ddpg.init` (jax.eval_shape: no env program is
     compiled or run), so exporting costs seconds, not an MJX compile.
     """
-    import jax
 
     from exojax.agents import ddpg
 
@@ -103,15 +120,7 @@ def restore_params(cfg: ExperimentConfig, env: Any, checkpoint_dir: str | Path, 
     if ddpg.latest_step(checkpoint_dir) is None:
         raise FileNotFoundError(f"no checkpoint in {checkpoint_dir} (was the run trained past its first "
                                 "checkpoint?)")
-    from exojax.agents.ddpg.checkpoint import load_meta
-
-    # The checkpoint's own env-shard count (a sweep member placed on one device has 1); older ones: every device.
-    shards = int(load_meta(checkpoint_dir, step).get("env_shards", jax.device_count()))
-    if shards > jax.local_device_count():
-        raise ConfigError(f"checkpoint {checkpoint_dir} splits its envs over {shards} devices, this process has "
-                          f"{jax.local_device_count()}: run with EXOJAX_HOST_DEVICES={shards} to read it")
-    template = jax.eval_shape(lambda: ddpg.init(env, cfg.agent, cfg.seed, devices=jax.local_devices()[:shards]))
-    state, _ = ddpg.restore(checkpoint_dir, template, step=step)
+    state, _ = ddpg.restore(checkpoint_dir, restore_template(cfg, env, checkpoint_dir, step), step=step)
     iteration = int(np.asarray(state.iteration).reshape(-1)[0])
     env_steps = int(np.asarray(state.env_steps).reshape(-1)[0])
     return ddpg.unreplicate(state.params), iteration, env_steps

@@ -134,10 +134,12 @@ def restore(directory: str | Path, template: TrainState, *, step: int | None = N
 
 
 def _targets(template: Any) -> dict[str, Any] | None:
-    """The template's leaves as abstract arrays on its devices (each process reads its own shards)."""
+    """The template's leaves as abstract arrays on its devices (each process reads its own shards); a leaf
+    without devices (a `jax.eval_shape` template) is read whole onto this process's first device."""
+    whole = jax.sharding.SingleDeviceSharding(jax.local_devices()[0])
     leaves = jax.tree.leaves(template)
-    return {f"{i:05d}": jax.ShapeDtypeStruct(t.shape, t.dtype, sharding=t.sharding) for i, t in enumerate(leaves)
-            if np.prod(t.shape) > 0}
+    return {f"{i:05d}": jax.ShapeDtypeStruct(t.shape, t.dtype, sharding=getattr(t, "sharding", None) or whole)
+            for i, t in enumerate(leaves) if np.prod(t.shape) > 0}
 
 
 def _read_newest_intact(d: Path, steps: list[int], warn: Callable[[str], None],
