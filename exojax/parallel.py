@@ -11,6 +11,7 @@ process's devices; CPU collectives then go through gloo.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -105,13 +106,31 @@ def host_inputs(tree: Any) -> Any:
     return jax.tree.map(lambda x: x if isinstance(x, jax.core.Tracer) else np.asarray(x), tree)
 
 
+def _spans_processes(x: Any) -> bool:
+    """Whether an array's devices belong to several processes (the same answer on every process)."""
+    return isinstance(x, jax.Array) and len({d.process_index for d in x.sharding.device_set}) > 1
+
+
 def to_host(tree: Any) -> Any:
-    """Every leaf as a whole host numpy array, wherever its shards live (every process gets all of it)."""
+    """Every leaf as a whole host numpy array on every process; an array over several processes' devices is
+    gathered (a collective: every process must call this with the same tree)."""
     def one(x: Any) -> np.ndarray:
-        if isinstance(x, jax.Array) and not x.is_fully_addressable:
+        if _spans_processes(x):
             from jax.experimental import multihost_utils
 
             return np.asarray(multihost_utils.process_allgather(x, tiled=True))
         return np.asarray(jax.device_get(x))
 
     return jax.tree.map(one, tree)
+
+
+def take_member(tree: Any, member: int) -> Any:
+    """`x[:, member]` of every leaf of an (env shards, members, ...) tree, replicated on every device of every
+    process: each process can read it and orbax can save it, wherever the member was placed."""
+    return _member_taker(member)(tree)
+
+
+@functools.lru_cache(maxsize=None)
+def _member_taker(member: int) -> Callable[[Any], Any]:
+    everywhere = NamedSharding(Mesh(np.array(jax.devices(), dtype=object), ("all",)), PartitionSpec())
+    return jax.jit(lambda t: jax.tree.map(lambda x: x[:, member], t), out_shardings=everywhere)

@@ -146,10 +146,11 @@ def compile_chunk(chunk: Any, state: Any) -> tuple[Callable[[Any], Any], float]:
 
 
 def member_tree(tree: Any, i: int, stacked: bool) -> Any:
-    """Member i's part of a (devices[, members], ...) pytree: the (devices, ...) layout of a single run."""
-    import jax
+    """Member i's part of an (env shards[, members], ...) pytree: the (env shards, ...) layout of a single run,
+    on every device (a member placed on one device, or on another process's, becomes readable everywhere)."""
+    from exojax.parallel import take_member
 
-    return jax.tree.map(lambda x: x[:, i], tree) if stacked else tree
+    return take_member(tree, i) if stacked else tree
 
 
 class TrainingAttempt:
