@@ -51,6 +51,16 @@ def barrier(name: str) -> None:
         multihost_utils.sync_global_devices(name)
 
 
+def agreed(value: int) -> int:
+    """Process 0's value on every process (a filesystem check whose answer must not depend on when each process
+    looked)."""
+    if jax.process_count() == 1:
+        return value
+    from jax.experimental import multihost_utils
+
+    return int(multihost_utils.broadcast_one_to_all(np.int32(value)))
+
+
 def member_shards(members: int, devices: int) -> int:
     """How many device groups a sweep of `members` spreads its members over on `devices` devices.
 

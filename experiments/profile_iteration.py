@@ -68,6 +68,7 @@ def child(config_path: str, devices: int) -> list[dict]:
     from exojax.agents import ddpg
     from exojax.agents.ddpg.state import env_sizes, prepare_env, strong
     from exojax.experiment import load_experiment, make_env
+    from exojax.parallel import ENVS, make_mesh, per_block, spec, spmd
 
     cfg = load_experiment(config_path)
     env = prepare_env(make_env(cfg.env))
@@ -96,9 +97,11 @@ def child(config_path: str, devices: int) -> list[dict]:
         return carry, r.sum()
 
     keys = jax.random.split(jax.random.key(0), n).reshape(devices, per_dev)
-    env_state = jax.pmap(lambda k: strong(jax.vmap(env.reset)(k)))(keys)  # strong types: no retrace
+    mesh = make_mesh(devices, 1, jax.devices()[:devices])
+    reset = spmd(per_block(lambda k: strong(jax.vmap(env.reset)(k))), mesh, spec(ENVS), spec(ENVS))
+    env_state = reset(keys)  # strong types: no retrace
     carry = (env_state, jax.random.split(jax.random.key(1), devices))
-    first, per_call, cpu, _ = _time(jax.pmap(env_chunk), carry)
+    first, per_call, cpu, _ = _time(spmd(per_block(env_chunk), mesh, spec(ENVS), spec(ENVS)), carry)
     row("env", first, per_call, cpu, 0)
 
     for part, a_cfg in (("collect", agent.replace(warmup_steps=2**30)), ("train", agent)):

@@ -321,7 +321,8 @@ class TrainingAttempt:
                     self.save(loop.state)
         except KeyboardInterrupt:
             self._close(prog, boards)
-            latest = ddpg.latest_step(self.ckdir)
+            # one process of several may be interrupted alone: no collective (the others may be gone)
+            latest = ddpg.latest_step(self.ckdir) if jax.process_count() == 1 else "?"
             self.log(f"interrupted at env step {loop.done_iters * cfg.agent.num_envs:,d}; newest checkpoint: "
                      f"{'none' if latest is None else self.ckdir / str(latest)}; continue with `exojax "
                      f"{self.command} --resume {self.root}`")

@@ -29,7 +29,7 @@ import orbax.checkpoint as ocp
 
 from exojax.agents.ddpg.state import TrainState
 from exojax.config import ConfigError, to_dict
-from exojax.parallel import barrier, to_host
+from exojax.parallel import agreed, barrier, to_host
 
 
 def _dir(directory: str | Path) -> Path:
@@ -62,11 +62,12 @@ def _leaves(tree: Any) -> dict[str, np.ndarray]:
 def latest_step(directory: str | Path) -> int | None:
     """Newest saved step (the state's iteration count) in `directory`, or None."""
     d = _dir(directory)
-    _together("lookup")
-    if not d.is_dir():
+    # Several processes: process 0's answer, else one that looks after another created the folder disagrees
+    if not agreed(d.is_dir()):
         return None
     with _quiet_orbax():
-        return _manager(d).latest_step()
+        step = agreed(-1 if (s := _manager(d).latest_step()) is None else s)
+    return None if step < 0 else step
 
 
 def save(directory: str | Path, state: TrainState, *, config: Any = None, metrics: list[dict[str, Any]] | None = None,
