@@ -38,11 +38,6 @@ def join(coordinator: str, num_processes: int, process_id: int) -> None:
     jax.distributed.initialize(coordinator_address=coordinator, num_processes=num_processes, process_id=process_id)
 
 
-def is_main_process() -> bool:
-    """True on the process that writes files (process 0; the only one without jax.distributed)."""
-    return jax.process_index() == 0
-
-
 def barrier(name: str) -> None:
     """Wait until every process gets here (nothing to wait for in a single process)."""
     if jax.process_count() > 1:
@@ -82,11 +77,6 @@ def make_mesh(env_shards: int, members: int = 1, devices: Sequence[Any] | None =
 def spec(*axes: str | None) -> PartitionSpec:
     """A PartitionSpec of the leading axes (the rest unsplit)."""
     return PartitionSpec(*axes)
-
-
-def sharding(mesh: Mesh, *axes: str | None) -> NamedSharding:
-    """The NamedSharding of arrays whose leading axes are split over `axes`."""
-    return NamedSharding(mesh, PartitionSpec(*axes))
 
 
 def per_block(fn: Callable[..., Any], inputs: int = 1, outputs: int = 1) -> Callable[..., Any]:

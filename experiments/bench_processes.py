@@ -5,10 +5,10 @@ num_env_steps with the replay buffer left out of the checkpoints, through the co
 users run (`exojax sweep ... --no-eval`, `exojax train`), with the compile cache off so each
 command compiles what it runs. One case at a time, nothing else on the machine. The raw
 figures (command wall time, and each folder's run.json: compile and training seconds) go to
-docs/results/processes/runs.csv; the table goes into docs/benchmarks.md between its
-`processes` markers.
+docs/results/processes/runs.csv (and, as printed, to measure.log); the table goes into
+docs/benchmarks.md between its `processes` markers.
 
-    python experiments/bench_processes.py measure   # ~20 min on 2 cores
+    python experiments/bench_processes.py measure   # ~25 min on 2 cores
     python experiments/bench_processes.py table     # rewrite the table from runs.csv
 """
 
@@ -31,7 +31,8 @@ REPO = Path(__file__).resolve().parents[1]
 OUT = REPO / "docs" / "results" / "processes"
 DOC = REPO / "docs" / "benchmarks.md"
 BEGIN, END = "<!-- processes:begin (experiments/bench_processes.py) -->", "<!-- processes:end -->"
-STEPS = 64_000  # env steps per member: 10 chunks of the default 100 iterations x 64 envs
+STEPS = 32_000  # env steps per member: 5 chunks of the default 100 iterations x 64 envs
+ROUNDS = 2  # every case once per round, the rounds one after another: the spread says how steady the machine was
 FULL = 1_000_000  # the default experiment's env steps per member
 SETS = ["--set", f"train.num_env_steps={STEPS}", "--set", "train.save_buffer=false", "--progress", "none"]
 CLI = [sys.executable, "-c", "import sys; from exojax.cli import main; sys.exit(main())"]
@@ -79,40 +80,48 @@ def _attempt(folder: Path) -> dict:
     return json.loads((folder / "run.json").read_text())["attempts"][-1]
 
 
+COLUMNS = ["round", "case", "command", "members", "processes", "devices_per_process", "env_steps_per_member",
+           "command_wall_s", "compile_s", "train_s"]
+
+
 def measure() -> None:
-    """Run every case one after another; write runs.csv and each folder's run.json."""
+    """Run every case once per round; write runs.csv, measure.log and each folder's run.json."""
     rows = []
     work = Path(tempfile.mkdtemp(prefix="bench-processes-"))
     config = str(REPO / "experiments" / "default.toml")
-    for case, command, seeds, processes in CASES:
-        name = f"{case}_{processes}proc"
-        seed_list = _seeds(seeds)
-        t0 = time.perf_counter()
-        folders = []
-        if command == "sweep":
-            folder = work / name
-            _run(["sweep", "--config", config, "--seeds", seeds, "--no-eval", *SETS, "--out", str(folder)],
-                 processes, work / name)
-            folders.append(folder)
-        else:  # that many single runs, one after another
-            for s in seed_list:
-                folder = work / f"{name}_seed{s}"
-                _run(["train", "--config", config, "--seed", str(s), *SETS, "--out", str(folder)], processes,
-                     work / f"{name}_seed{s}")
+    for rnd in range(1, ROUNDS + 1):
+        for case, command, seeds, processes in CASES:
+            name = f"{case}_{processes}proc"
+            seed_list = _seeds(seeds)
+            t0 = time.perf_counter()
+            folders = []
+            if command == "sweep":
+                folder = work / f"{name}_r{rnd}"
+                _run(["sweep", "--config", config, "--seeds", seeds, "--no-eval", *SETS, "--out", str(folder)],
+                     processes, folder)
                 folders.append(folder)
-        wall = time.perf_counter() - t0
-        att = [_attempt(f) for f in folders]
-        row = {"case": name, "command": command, "members": len(seed_list), "processes": processes,
-               "devices_per_process": 2 // processes, "env_steps_per_member": STEPS, "command_wall_s": round(wall, 1),
-               "compile_s": round(sum(a["init_compile_s"] + a["chunk_compile_s"] for a in att), 1),
-               "train_s": round(sum(a["train_s"] for a in att), 1)}
-        rows.append(row)
-        print(json.dumps(row), flush=True)
-        dest = OUT / name
-        dest.mkdir(parents=True, exist_ok=True)
-        for f in folders:
-            shutil.copy2(f / "run.json", dest / (f"{f.name}.run.json" if len(folders) > 1 else "run.json"))
-    write_csv(OUT / "runs.csv", rows)
+            else:  # that many single runs, one after another
+                for s in seed_list:
+                    folder = work / f"{name}_r{rnd}_seed{s}"
+                    _run(["train", "--config", config, "--seed", str(s), *SETS, "--out", str(folder)], processes,
+                         folder)
+                    folders.append(folder)
+            wall = time.perf_counter() - t0
+            att = [_attempt(f) for f in folders]
+            row = {"round": rnd, "case": name, "command": command, "members": len(seed_list),
+                   "processes": processes, "devices_per_process": 2 // processes, "env_steps_per_member": STEPS,
+                   "command_wall_s": round(wall, 1),
+                   "compile_s": round(sum(a["init_compile_s"] + a["chunk_compile_s"] for a in att), 1),
+                   "train_s": round(sum(a["train_s"] for a in att), 1)}
+            rows.append(row)
+            print(json.dumps(row), flush=True)
+            with (OUT / "measure.log").open("a") as fh:  # every measurement as it was printed
+                fh.write(json.dumps(row) + "\n")
+            dest = OUT / f"round{rnd}"
+            dest.mkdir(parents=True, exist_ok=True)
+            for f in folders:
+                shutil.copy2(f / "run.json", dest / (f.name.replace(f"_r{rnd}", "") + ".run.json"))
+    write_csv(OUT / "runs.csv", rows, COLUMNS)
     (OUT / "machine.json").write_text(json.dumps({"date": time.strftime("%Y-%m-%d"), "cpus": os.cpu_count(),
                                                   "machine": platform.machine()}, indent=2) + "\n")
     shutil.rmtree(work)
@@ -120,23 +129,28 @@ def measure() -> None:
 
 
 def table() -> None:
-    """The Markdown table of runs.csv, written into docs/benchmarks.md between the markers."""
+    """The Markdown table of runs.csv (per case: the rounds' mean, and each round's ratio to its single runs),
+    written into docs/benchmarks.md between the markers."""
     rows = read_csv(OUT / "runs.csv")
-    base = next(r for r in rows if r["command"] == "train")
-    per_run = float(base["command_wall_s"]) / int(base["members"])
+    names = list(dict.fromkeys(r["case"] for r in rows))
+    per_run = {r["round"]: float(r["command_wall_s"]) / int(r["members"]) for r in rows if r["command"] == "train"}
     lines = ["| case | processes x devices | members | command wall s | compile s | training s | "
-             "env steps/s (all members) | members / hour | wall per member vs single runs | "
+             "env steps/s (all members) | members / hour | wall per member vs single runs, each round | "
              "full-length members / hour |",
              "|---|---|---|---|---|---|---|---|---|---|"]
-    for r in rows:
-        m, wall, train = int(r["members"]), float(r["command_wall_s"]), float(r["train_s"])
-        overhead = wall - train  # start-up, compile, checkpoints, export
-        full = m * 3600 / (overhead + train * FULL / int(r["env_steps_per_member"]))
-        what = (f"`exojax {r['command']}` x {m}, one after another" if r["command"] == "train"
+    for name in names:
+        mine = [r for r in rows if r["case"] == name]
+        first = mine[0]
+        m, steps = int(first["members"]), int(first["env_steps_per_member"])
+        mean = lambda key, mine=mine: sum(float(r[key]) for r in mine) / len(mine)  # noqa: E731
+        wall, train = mean("command_wall_s"), mean("train_s")
+        full = m * 3600 / (wall - train + train * FULL / steps)  # start-up, compile and export once per command
+        ratios = " / ".join(f"{float(r['command_wall_s']) / m / per_run[r['round']]:.2f}" for r in mine)
+        what = (f"`exojax {first['command']}` x {m}, one after another" if first["command"] == "train"
                 else f"`exojax sweep --seeds 0-{m - 1}`")
-        lines.append(f"| {what} | {r['processes']} x {r['devices_per_process']} | {m} | {wall:.0f} | "
-                     f"{float(r['compile_s']):.0f} | {train:.0f} | {m * int(r['env_steps_per_member']) / train:,.0f} | "
-                     f"{m * 3600 / wall:.1f} | {wall / m / per_run:.2f} | {full:.1f} |")
+        lines.append(f"| {what} | {first['processes']} x {first['devices_per_process']} | {m} | {wall:.0f} | "
+                     f"{mean('compile_s'):.0f} | {train:.0f} | {m * steps / train:,.0f} | {m * 3600 / wall:.1f} | "
+                     f"{ratios} | {full:.1f} |")
     text = DOC.read_text()
     start, stop = text.index(BEGIN) + len(BEGIN), text.index(END)
     DOC.write_text(text[:start] + "\n" + "\n".join(lines) + "\n" + text[stop:])
@@ -144,4 +158,4 @@ def table() -> None:
 
 
 if __name__ == "__main__":
-    {"measure": measure, "table": table}[sys.argv[1] if len(sys.argv) > 1 else "table"]()
+    measure() if sys.argv[1:] == ["measure"] else table()
