@@ -19,6 +19,7 @@ from exojax.devices import configure_host_devices
 configure_host_devices(2)
 
 import jax  # noqa: E402
+import numpy as np  # noqa: E402
 
 from exojax.agents import ddpg  # noqa: E402
 from exojax.agents.ddpg.state import AXIS, make_layout, prepare_env  # noqa: E402
@@ -40,7 +41,9 @@ def main(iterations: int = 50, repeats: int = 4) -> None:
         "pmap": jax.pmap(chunk_body(env, agent, lay, iterations), axis_name=AXIS, donate_argnums=0),
         "spmd": ddpg.make_train_chunk(env, agent, iterations),
     }
-    states = {name: ddpg.init(env, agent, 0) for name in programs}
+    # pmap takes the state as host arrays (it shards them itself), the SPMD program as `ddpg.init` gives it
+    states = {"pmap": jax.tree.map(np.asarray, jax.device_get(ddpg.init(env, agent, 0))),
+              "spmd": ddpg.init(env, agent, 0)}
     best = {name: float("inf") for name in programs}
     compile_s = {}
     for r in range(repeats + 1):
@@ -60,10 +63,10 @@ def main(iterations: int = 50, repeats: int = 4) -> None:
              "updates_per_s": round(iterations * agent.updates_per_iteration / best[name], 1),
              "first_call_s": round(compile_s[name], 1),
              "ratio_to_pmap": round(best["pmap"] / best[name], 3), "same_params": same} for name in programs]
-    OUT.parent.mkdir(parents=True, exist_ok=True)
-    write_csv(OUT, rows)
     for row in rows:
-        print(row)
+        print(row, flush=True)
+    OUT.parent.mkdir(parents=True, exist_ok=True)
+    write_csv(OUT, rows, list(rows[0]))
 
 
 if __name__ == "__main__":

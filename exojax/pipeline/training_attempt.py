@@ -321,11 +321,13 @@ class TrainingAttempt:
                     self.save(loop.state)
         except KeyboardInterrupt:
             self._close(prog, boards)
-            # one process of several may be interrupted alone: no collective (the others may be gone)
-            latest = ddpg.latest_step(self.ckdir) if jax.process_count() == 1 else "?"
+            if jax.process_count() == 1:
+                latest = ddpg.latest_step(self.ckdir)
+                newest = "none" if latest is None else str(self.ckdir / str(latest))
+            else:  # one process of several may be interrupted alone: no collective (the others may be gone)
+                newest = f"the newest in {self.ckdir}"
             self.log(f"interrupted at env step {loop.done_iters * cfg.agent.num_envs:,d}; newest checkpoint: "
-                     f"{'none' if latest is None else self.ckdir / str(latest)}; continue with `exojax "
-                     f"{self.command} --resume {self.root}`")
+                     f"{newest}; continue with `exojax {self.command} --resume {self.root}`")
             self.finish("interrupted", loop.chunks_run, loop.train_s)
             raise
         self._close(prog, boards)
