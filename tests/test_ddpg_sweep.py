@@ -37,19 +37,19 @@ def test_sweep_equals_members_one_by_one():
 
 
 def test_members_on_devices_or_envs_split():
-    """2 members on 2 devices: one member per device by default (state (1 env shard, 2 members)), each the run of
-    its seed on one device; member_groups=1 splits both members' envs over both devices, as a 2-device run."""
+    """2 members on 2 devices: one member per device by default (state (1 env shard, 2 members); that each is the
+    run of its seed on one device, tests/test_ddpg_c51.py checks); member_groups=1 splits both members' envs over
+    both devices, as a 2-device run."""
     env = ProbeEnv("action_reward")
-    cfg = CFG.replace(num_envs=4, batch_size=32)
-    placed = ddpg.sweep(env, cfg, seeds=[0, 1], num_env_steps=80, iterations_per_chunk=10)
-    split = ddpg.sweep(env, cfg, seeds=[0, 1], num_env_steps=80, iterations_per_chunk=10, member_groups=1)
-    assert placed.state.iteration.shape == (1, 2) and split.state.iteration.shape == (2, 2)
-    for res, devices in ((placed, jax.devices()[:1]), (split, jax.devices()[:2])):
-        one = ddpg.train(env, cfg, seed=1, num_env_steps=80, iterations_per_chunk=10, devices=devices)
-        for a, b in zip(jax.tree.leaves(res.member_params(1)), jax.tree.leaves(one.params)):
-            np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-5)  # vmapped matmuls: float32 rounding
+    placed = jax.eval_shape(lambda: ddpg.init_sweep(env, CFG, [0, 1]))  # shapes only: nothing runs
+    assert placed.iteration.shape == (1, 2)
+    split = ddpg.sweep(env, CFG, seeds=[0, 1], num_env_steps=80, iterations_per_chunk=10, member_groups=1)
+    assert split.state.iteration.shape == (2, 2)
+    one = ddpg.train(env, CFG, seed=1, num_env_steps=80, iterations_per_chunk=10)
+    for a, b in zip(jax.tree.leaves(split.member_params(1)), jax.tree.leaves(one.params)):
+        np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-5)  # vmapped matmuls: float32 rounding
     with pytest.raises(ValueError, match="member_groups = 2 must divide"):
-        ddpg.init_sweep(env, cfg, [0, 1, 2], member_groups=2)
+        ddpg.init_sweep(env, CFG, [0, 1, 2], member_groups=2)
 
 
 def test_sweep_rejects_structural_hparams():
