@@ -129,13 +129,16 @@ def claim_run_dir(cfg: ExperimentConfig, out: str | Path | None, root: str | Pat
 
 
 class RunLock:
-    """Exclusive lock on a run folder for the life of a `with` block."""
+    """Exclusive lock on a run folder for the life of a `with` block (taken by the process that writes the folder,
+    `writes_here`: the other processes of a multi-process run hold none)."""
 
     def __init__(self, run_dir: str | Path) -> None:
         self.path = Path(run_dir) / LOCK
         self.held = False
 
     def __enter__(self) -> "RunLock":
+        if not writes_here():
+            return self
         me = {"pid": os.getpid(), "host": socket.gethostname()}
         for _ in range(2):
             try:

@@ -21,7 +21,6 @@ not stopped.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import sys
 from pathlib import Path
 
@@ -114,7 +113,7 @@ def run(args: argparse.Namespace) -> int:
     barrier("exojax folder checked")  # every process has read the folder before process 0 writes to it
     out.mkdir(parents=True, exist_ok=True)
     enable_compile_cache()
-    with runs.RunLock(out) if runs.writes_here() else contextlib.nullcontext(), sigterm_as_interrupt():
+    with runs.RunLock(out), sigterm_as_interrupt():
         try:
             return run_sweep(out, spec, resume=resume, require_checkpoint=require, stop_after=args.stop_after,
                              progress=args.progress)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import contextlib
 import sys
 from pathlib import Path
 
@@ -77,7 +76,7 @@ def run(args: argparse.Namespace) -> int:
     run_dir.mkdir(parents=True, exist_ok=True)
     enable_compile_cache()
     argv = sys.argv[1:]
-    with runs.RunLock(run_dir) if runs.writes_here() else contextlib.nullcontext(), sigterm_as_interrupt():
+    with runs.RunLock(run_dir), sigterm_as_interrupt():
         try:
             result = train_run_folder(run_dir, cfg, resume=resume, require_checkpoint=require,
                                       stop_after=args.stop_after, progress=args.progress, argv=argv)

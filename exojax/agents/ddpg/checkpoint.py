@@ -134,7 +134,7 @@ def restore(directory: str | Path, template: TrainState, *, step: int | None = N
     return state.replace(buffer=buf), meta
 
 
-def _targets(template: Any) -> dict[str, Any] | None:
+def _targets(template: Any) -> dict[str, Any]:
     """The template's leaves as abstract arrays on its devices (each process reads its own shards); a leaf
     without devices (a `jax.eval_shape` template) is read whole onto this process's first device."""
     whole = jax.sharding.SingleDeviceSharding(jax.local_devices()[0])
@@ -144,12 +144,12 @@ def _targets(template: Any) -> dict[str, Any] | None:
 
 
 def _read_newest_intact(d: Path, steps: list[int], warn: Callable[[str], None],
-                        targets: dict[str, Any] | None = None) -> tuple[int, dict, dict]:
+                        targets: dict[str, Any]) -> tuple[int, dict, dict]:
     """(step, meta, arrays) of the first readable step of `steps`; warns about the damaged ones before it."""
     bad: list[str] = []
     for step in steps:
         try:
-            meta, loaded = _read(d, step, targets or {})
+            meta, loaded = _read(d, step, targets)
         except ValueError as err:
             bad.append(str(err))
             continue
@@ -164,16 +164,16 @@ def _read_newest_intact(d: Path, steps: list[int], warn: Callable[[str], None],
 def _read(d: Path, step: int, targets: dict[str, Any]) -> tuple[dict, dict]:
     """(meta, arrays) of one step; ValueError naming its folder when any part is damaged.
 
-    targets: per item, the abstract arrays to read into (several processes), else None.
+    targets: per item ("state", "buffer"), the abstract arrays to read into (`_targets`).
     """
     where = d / str(step)
     with _quiet_orbax():
         mgr = _manager(d)
         try:
             meta = mgr.restore(step, args=ocp.args.Composite(meta=ocp.args.JsonRestore()))["meta"]
-            items = {"state": ocp.args.StandardRestore(targets.get("state"))}
+            items = {"state": ocp.args.StandardRestore(targets["state"])}
             if meta.get("has_buffer"):
-                items["buffer"] = ocp.args.StandardRestore(targets.get("buffer"))
+                items["buffer"] = ocp.args.StandardRestore(targets["buffer"])
             loaded = mgr.restore(step, args=ocp.args.Composite(**items))
         except Exception as err:  # orbax raises many types for damaged files
             raise ConfigError(f"checkpoint {where} is unreadable or corrupt ({type(err).__name__}: "

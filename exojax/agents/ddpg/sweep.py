@@ -22,9 +22,9 @@ import numpy as np
 
 from exojax.agents.ddpg.config import SWEEPABLE, Config
 from exojax.agents.ddpg.state import Params, TrainState, init_device, make_layout, prepare_env, root_key
-from exojax.parallel import ENVS, MEMBERS, host_inputs, per_block, spec, spmd, to_host
 from exojax.agents.ddpg.loop import default_chunk_iterations, run_chunks, timing
 from exojax.agents.ddpg.train import TrainChunk, chunk_body
+from exojax.parallel import ENVS, MEMBERS, host_inputs, per_block, spec, spmd, to_host
 
 
 def member_hparams(config: Config, n: int, hparams: dict[str, Sequence[float] | float] | None) -> dict[str, np.ndarray]:

@@ -6,9 +6,8 @@ normaliser, then runs `updates_per_iteration` gradient updates (a `lax.scan`, ea
 samples its own batch). A *chunk* is `iterations` iterations under `lax.scan`, compiled
 once as one SPMD program over the device mesh (`exojax.parallel.spmd`): envs, buffer shards
 and per-shard RNG (fold_in of the shard index) are split; gradients are pmean-ed, so
-parameters stay identical. The host
-sees the train state again only between chunks (progress, logging, checkpoints), in the
-host loop of `exojax.agents.ddpg.loop.run_chunks`.
+parameters stay identical. The host sees the train state again only between chunks
+(progress, logging, checkpoints), in the host loop of `exojax.agents.ddpg.loop.run_chunks`.
 """
 
 from __future__ import annotations
@@ -29,9 +28,9 @@ from exojax.agents.ddpg import distributional, losses, networks, noise, nstep, s
 from exojax.agents.ddpg import normalizer as norm_lib
 from exojax.agents.ddpg.config import Config
 from exojax.agents.ddpg.loop import default_chunk_iterations, run_chunks, timing
-from exojax.parallel import ENVS, per_block, spec, spmd
 from exojax.agents.ddpg.state import (AXIS, Layout, Params, TrainState, env_sizes, init, make_layout, modules,
                                       prepare_env, strong, unreplicate)
+from exojax.parallel import ENVS, per_block, spec, spmd
 
 def make_iteration(env: Any, config: Config, lay: Layout, trace_counter: list[int] | None = None
                    ) -> Callable[[TrainState], tuple[TrainState, dict[str, jax.Array]]]:
