@@ -124,6 +124,12 @@ def to_host(tree: Any) -> Any:
     return jax.tree.map(one, tree)
 
 
+def host_int(x: Any) -> int:
+    """A counter held equal on every device and member (iteration, env steps) as a host int (a collective when
+    `x` spans processes, as `to_host`)."""
+    return int(to_host(x).reshape(-1)[0])
+
+
 def take_member(tree: Any, member: int) -> Any:
     """`x[:, member]` of every leaf of an (env shards, members, ...) tree, replicated on every device of every
     process: each process can read it and orbax can save it, wherever the member was placed."""

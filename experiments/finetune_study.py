@@ -13,7 +13,10 @@ Writes docs/results/finetune/ (each step skips what is already there, so the stu
   tables (`mujoco/`, 2 repetitions); `source_mujoco/` the same native tables of the source policy.
 - `summary.csv`: per member, stage and engine, MAE per joint before and after.
 
-    python experiments/finetune_study.py SWEEP [--set finetune.KEY=VALUE ...]
+    python experiments/finetune_study.py SWEEP [--set finetune.KEY=VALUE ...] [--out FOLDER] [--host-devices N]
+
+`--out` publishes the members and summary elsewhere (another setting's study beside the
+published one; `forward/` and `diagnose/` stay in docs/results/finetune/).
 
 SWEEP is the sweep folder of the source policies (members/<k>/ with config.toml and policy/);
 the published one is docs/results/learner/expo08_preview16 (its members' MJX tables are the
@@ -68,13 +71,15 @@ def forward(source: Path) -> None:
         print(f"forward {name}: {time.perf_counter() - t0:.0f} s", file=sys.stderr)
 
 
-def finetune_member(member: Path, k: str, overrides: list[str]) -> Path:
+def finetune_member(member: Path, k: str, overrides: list[str], out: Path) -> Path:
     """Fine-tune, evaluate (MJX full protocol, native Stage 1) and publish member k; returns its folder."""
     from exojax.eval.run import evaluate_run
     from exojax.pipeline.finetune import finetune_run
 
-    dest = OUT / "members" / k
+    dest = out / "members" / k
     work = REPO / "runs" / "finetune_study" / k
+    if out != OUT:
+        work = REPO / "runs" / "finetune_study" / out.name / k
     if not (work / "run.json").is_file():
         shutil.rmtree(work, ignore_errors=True)
         finetune_run(member, work, overrides)
@@ -98,13 +103,13 @@ def finetune_member(member: Path, k: str, overrides: list[str]) -> Path:
     return dest
 
 
-def summary(before: Path, members: list[str]) -> None:
+def summary(before: Path, members: list[str], out: Path) -> None:
     """summary.csv: MAE per joint before and after, per member, engine and stage."""
     from exojax.tabular import write_csv
 
     rows = []
     for k in members:
-        after = OUT / "members" / k
+        after = out / "members" / k
         cases = [("mjx", s, "source", before / "members" / k) for s in (1, 2, "val")]
         cases += [("mjx", s, "finetuned", after) for s in (1, 2, "val")]
         cases += [("mujoco", 1, "source", after / "source_mujoco"), ("mujoco", 1, "finetuned", after / "mujoco")]
@@ -112,24 +117,26 @@ def summary(before: Path, members: list[str]) -> None:
             r = overall(folder, stage)
             rows.append({"member": k, "engine": engine, "stage": stage, "policy": which, "episodes": r["episodes"],
                          **{f"mae_{j}_deg": r[f"mae_{j}_deg"] for j in JOINTS}})
-    write_csv(OUT / "summary.csv", rows, COLUMNS)
+    write_csv(out / "summary.csv", rows, COLUMNS)
 
 
 def main() -> None:
     """Run the study's steps that are not done yet."""
-    from exojax.devices import configure_host_devices
-
-    # One XLA device, as the published study ran (the CLI's default is two: other bits, twice the rate).
-    configure_host_devices(1)
-    from exojax.pipeline.finetune import diagnose_run
-
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("sweep", type=Path, help="sweep folder of the source runs (members/<k>/config.toml, policy/)")
     p.add_argument("--published", type=Path, default=REPO / "docs" / "results" / "learner" / "expo08_preview16",
                    help="the published sweep whose member tables are the MJX 'before' numbers")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="finetune.* overrides")
     p.add_argument("--steps", default="forward,diagnose,members,summary")
+    p.add_argument("--out", type=Path, default=OUT, help="where the members and summary.csv go")
+    # One XLA device by default, as the published study ran (the CLI's default is two: other bits, twice the rate).
+    p.add_argument("--host-devices", type=int, default=1, help="XLA host devices")
     a = p.parse_args()
+    from exojax.devices import configure_host_devices
+
+    configure_host_devices(a.host_devices)
+    from exojax.pipeline.finetune import diagnose_run
+
     steps = set(a.steps.split(","))
     members = sorted(d.name for d in (a.sweep / "members").iterdir() if (d / "policy" / "manifest.json").is_file())
     if not members:
@@ -141,9 +148,9 @@ def main() -> None:
         diagnose_run(a.sweep / "members" / members[0], OUT / "diagnose", list(a.set), (1, 2, 4, 8, 16, 32))
     if "members" in steps:
         for k in members:
-            finetune_member(a.sweep / "members" / k, k, list(a.set))
+            finetune_member(a.sweep / "members" / k, k, list(a.set), a.out.resolve())
     if "summary" in steps:
-        summary(a.published, members)
+        summary(a.published, members, a.out.resolve())
 
 
 if __name__ == "__main__":

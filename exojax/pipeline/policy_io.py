@@ -121,9 +121,7 @@ def restore_params(cfg: ExperimentConfig, env: Any, checkpoint_dir: str | Path, 
         raise FileNotFoundError(f"no checkpoint in {checkpoint_dir} (was the run trained past its first "
                                 "checkpoint?)")
     state, _ = ddpg.restore(checkpoint_dir, restore_template(cfg, env, checkpoint_dir, step), step=step)
-    iteration = int(np.asarray(state.iteration).reshape(-1)[0])
-    env_steps = int(np.asarray(state.env_steps).reshape(-1)[0])
-    return ddpg.unreplicate(state.params), iteration, env_steps
+    return ddpg.unreplicate(state.params), ddpg.iteration_of(state), ddpg.env_steps_of(state)
 
 
 def restore_export(cfg: ExperimentConfig, env: Any, checkpoint_dir: str | Path

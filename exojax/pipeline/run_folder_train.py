@@ -40,7 +40,6 @@ def train_run_folder(run_dir: Path, cfg: ExperimentConfig, *, resume: bool, requ
     import jax
 
     from exojax.agents import ddpg
-    from exojax.parallel import to_host
 
     run_dir.mkdir(parents=True, exist_ok=True)
     log = RunLog(run_dir / runs.LOG, stream)
@@ -64,7 +63,7 @@ def train_run_folder(run_dir: Path, cfg: ExperimentConfig, *, resume: bool, requ
     if not complete:
         return attempt.finish("stopped")
     params = ddpg.unreplicate(state.params)
-    env_steps = int(to_host(state.env_steps).reshape(-1)[0])
+    env_steps = ddpg.env_steps_of(state)
     step, selected = attempt.done_iters, None
     if val is not None:
         params, step, env_steps, selected = val.export_choice(params, step, env_steps)

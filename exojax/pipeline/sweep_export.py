@@ -14,7 +14,6 @@ def export_members(attempt: TrainingAttempt, state: Any) -> None:
     import jax
 
     from exojax.agents import ddpg
-    from exojax.parallel import to_host
 
     cfg = attempt.cfg
     for i, m in enumerate(attempt.members):
@@ -25,7 +24,7 @@ def export_members(attempt: TrainingAttempt, state: Any) -> None:
             ddpg.save(ckdir, mstate, config=m.cfg.agent, metrics=m.rows, keep=cfg.train.keep_checkpoints,
                       save_buffer=cfg.train.save_buffer, **(m.val.checkpoint_args() if m.val is not None else {}))
         params = ddpg.unreplicate(mstate.params)  # gathered on every process (collectives: all take part)
-        env_steps = int(to_host(mstate.env_steps).reshape(-1)[0])
+        env_steps = ddpg.env_steps_of(mstate)
         if not attempt.writer:  # the checkpoint above is every process's; the files below are process 0's
             continue
         mstep, selected, extra = step, None, {}

@@ -29,7 +29,7 @@ identical. A sweep places its members on devices where the device count divides 
 from exojax.agents.ddpg.checkpoint import latest_step, restore, save
 from exojax.agents.ddpg.config import SWEEPABLE, Config
 from exojax.agents.ddpg.export import export_policy
-from exojax.agents.ddpg.loop import ChunkLoop, Tick, host_metrics, iteration_of, run_chunks
+from exojax.agents.ddpg.loop import ChunkLoop, Tick, env_steps_of, host_metrics, iteration_of, run_chunks
 from exojax.agents.ddpg.state import Params, TrainState, init, unreplicate
 from exojax.agents.ddpg.sweep import SweepResult, init_sweep, make_sweep_chunk, sweep
 from exojax.agents.ddpg.train import TrainChunk, TrainResult, make_policy, make_train_chunk, train
@@ -38,5 +38,5 @@ __all__ = [
     "Config", "SWEEPABLE", "Params", "TrainState", "TrainChunk", "TrainResult", "SweepResult", "init",
     "make_train_chunk", "train", "make_policy", "host_metrics", "unreplicate", "save", "restore", "latest_step",
     "export_policy", "sweep", "init_sweep", "make_sweep_chunk", "run_chunks", "ChunkLoop", "Tick",
-    "iteration_of",
+    "iteration_of", "env_steps_of",
 ]

@@ -27,9 +27,10 @@ import jax
 import numpy as np
 import orbax.checkpoint as ocp
 
+from exojax.agents.ddpg.loop import iteration_of
 from exojax.agents.ddpg.state import TrainState
 from exojax.config import ConfigError, to_dict
-from exojax.parallel import agreed, barrier, to_host
+from exojax.parallel import agreed, barrier
 
 
 def _dir(directory: str | Path) -> Path:
@@ -79,7 +80,7 @@ def save(directory: str | Path, state: TrainState, *, config: Any = None, metric
     extra_meta: JSON-able values kept in the metadata under "extra".
     """
     d = _dir(directory)
-    step = int(to_host(state.iteration).reshape(-1)[0])
+    step = iteration_of(state)
     main = _leaves(state.replace(buffer=None))
     items: dict[str, Any] = {"state": ocp.args.StandardSave(main)}
     if save_buffer:

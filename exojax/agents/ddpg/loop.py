@@ -20,7 +20,7 @@ from typing import Any
 import jax
 import numpy as np
 
-from exojax.parallel import to_host
+from exojax.parallel import host_int, to_host
 
 # Metrics that describe time, not learning: left out of reproducibility comparisons.
 TIMING_KEYS = ("wall_s", "env_steps_per_s", "updates_per_s", "eta_s")
@@ -53,7 +53,12 @@ class Tick:
 
 def iteration_of(state: Any) -> int:
     """Iterations done by a train state (every device and member holds the same count)."""
-    return int(to_host(state.iteration).reshape(-1)[0])
+    return host_int(state.iteration)
+
+
+def env_steps_of(state: Any) -> int:
+    """Env steps done by a train state (every device and member holds the same count)."""
+    return host_int(state.env_steps)
 
 
 def host_metrics(metrics: dict[str, jax.Array]) -> dict[str, Any]:
