@@ -209,6 +209,9 @@ LEARNER_ROWS = (
      ("learner/expo08_preview16_ankle0/members/*",)),
     ("impedance", "+ goal preview to 16 steps and action smoothness on the ankle only (temporal 2, spatial 0.5)",
      ("learner/expo08_preview16_ankle_caps/members/*",)),
+    ("impedance", "+ goal preview to 16 steps, the reward's ankle weight 10 x the hip's and knee's "
+     "(`env.joint_weights = [0.1, 0.1, 1]`)",
+     ("learner/expo08_preview16_w_ankle10/members/*",)),
 )
 # Gradient fine-tuning (`exojax finetune`, docs/results/finetune/) of the preview-16 members (summary only).
 FINETUNE_ROWS = (
