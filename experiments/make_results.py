@@ -213,6 +213,12 @@ LEARNER_ROWS = (
      "(`env.joint_weights = [0.1, 0.1, 1]`)",
      ("learner/expo08_preview16_w_ankle10/members/*",)),
 )
+# The driver's best option on the torque drive, in a run short enough for 15 minutes whole (summary only).
+TORQUE_ROWS = (
+    ("torque", "DDPG, `default.toml` (goal preview 1, 2, 4; 1 M env steps)", ("default", "default_seeds/members/*")),
+    ("torque", "DDPG, goal preview 1, 2, 4, 8, 16 (`env.obs.preview_steps`), 400 k env steps",
+     ("learner/torque_preview16_400k/members/*",)),
+)
 # Gradient fine-tuning (`exojax finetune`, docs/results/finetune/) of the preview-16 members (summary only).
 FINETUNE_ROWS = (
     ("impedance", "DDPG, expo 0.8, goal preview to 16 steps (the source policies)",
@@ -268,8 +274,9 @@ def drive_table(rows: tuple = DRIVE_ROWS, paper: bool = True) -> list[str]:
     return lines
 
 
-def sweep_time_lines(rows: tuple) -> list[str]:
-    """Training wall time of each row's sweep (run.json), for the cost side of a comparison."""
+def sweep_time_lines(rows: tuple, shared: bool = True) -> list[str]:
+    """Training wall time of each row's sweep (run.json), for the cost side of a comparison; `shared`: say that
+    the sweeps shared the cores."""
     lines = []
     for _, label, patterns in rows:
         folders = _seed_folders(patterns)
@@ -279,7 +286,7 @@ def sweep_time_lines(rows: tuple) -> list[str]:
         if train_s:
             n = len(info.get("members", folders))  # a grid sweep trains all its points in one program
             lines.append(f"- {label}: {n} members trained in {train_s / 60:.0f} min (wall, compile apart)")
-    if lines:
+    if lines and shared:
         lines.append("- These sweeps shared the 2 cores with other work (each other, tests), so their wall times "
                      "are not a speed comparison; `docs/benchmarks.md` has the clean throughput figures.")
     return lines
@@ -349,6 +356,11 @@ def build() -> str:
         out += ["Learner options on the driver (expo 0.8 offsets, 1 ms physics steps, 300 k env steps, seeds 0-2 "
                 "as one sweep each; `docs/results/learner/`):", ""] + learner + [""] + sweep_time_lines(LEARNER_ROWS)
         out += [""]
+    torque = drive_table(TORQUE_ROWS, paper=False)
+    if torque:
+        out += ["The driver's best learner option on the torque drive, in a run short enough for 15 minutes "
+                "with compile and evaluation (seeds 0-2 as one sweep; `docs/results/learner/`):", ""] + torque + [""]
+        out += sweep_time_lines(TORQUE_ROWS[1:], shared=False) + [""]
     tuned = drive_table(FINETUNE_ROWS, paper=False)
     if tuned and _seed_folders(FINETUNE_ROWS[1][2]):
         out += ["Gradient fine-tuning of the best driver policies (`exojax finetune`: backpropagation through "
