@@ -208,3 +208,45 @@ def test_bad_config_values_name_the_key():
         apg.Config(loss="mse")
     with pytest.raises(ValueError, match="finetune.num_envs = 3 must be a multiple of the device count 2"):
         apg.init(Line(), apply_fn, jnp.zeros((1,)), apg.Config(num_envs=3), seed=0, spread_steps=1)
+
+
+def squared_tail(c: float):
+    """A value function c x^2 of the end state: the hand-computable SHAC tail."""
+    return lambda w, state: c * state.obs[0] ** 2
+
+
+def test_the_value_tail_adds_its_weighted_hand_gradient():
+    w, c, weight = -0.5, 3.0, 0.5
+    config = dataclasses.replace(CONFIG, value_weight=weight)
+    state = start(w, config)
+    x0 = np.asarray(state.env_state.obs).reshape(-1).astype(np.float64)
+    # tail = weight c x2^2 / H with x2 = (1 + w)^2 x0: d/dw = weight c 4 (1 + w)^3 x0^2 / 2
+    g = (hand_gradient(w, x0) + weight * c * 2 * (1 + w) ** 3 * x0 ** 2).mean()
+    _, m = apg.make_chunk(Line(), apply_fn, square_loss, config, 1, value_fn=squared_tail(c))(state)
+    m = jax.device_get(m)
+    np.testing.assert_allclose(m["grad_norm"][0], abs(g), rtol=1e-5)
+    x2 = (1 + w) ** 2 * x0
+    loss = ((((1 + w) * x0) ** 2 + x2 ** 2) / 2 + weight * c * x2 ** 2 / 2).mean()
+    np.testing.assert_allclose(m["loss"][0], loss, rtol=1e-5)
+
+
+class EndingLine(Line):
+    """Line whose episodes end at every step: the rollout's end state is always a fresh episode's."""
+
+    def step(self, state: State, action: jax.Array) -> State:
+        return super().step(state, action).replace(done=jnp.ones(()))
+
+
+def test_no_tail_after_an_episode_ends_inside_the_horizon_and_none_without_a_value_fn():
+    config = dataclasses.replace(CONFIG, value_weight=1.0)
+    metrics = []
+    for cfg, value_fn in ((CONFIG, None), (config, squared_tail(100.0))):
+        state = apg.init(EndingLine(), apply_fn, jnp.asarray([-0.5], jnp.float32), cfg, seed=3, spread_steps=1)
+        _, m = apg.make_chunk(EndingLine(), apply_fn, square_loss, cfg, 1, value_fn=value_fn)(state)
+        metrics.append(jax.device_get(m))
+    assert metrics[0]["loss"][0] == metrics[1]["loss"][0]
+    assert metrics[0]["grad_norm"][0] == metrics[1]["grad_norm"][0]
+    with pytest.raises(ValueError, match="finetune.value_weight = 1.0 needs a value function"):
+        apg.make_chunk(Line(), apply_fn, square_loss, config, 1)
+    with pytest.raises(ValueError, match="finetune.value_weight = -1"):
+        apg.Config(value_weight=-1.0)

@@ -113,3 +113,29 @@ def test_the_finetune_section_round_trips_through_the_resolved_config(source_run
     cfg = F.load_config(source_run, ["finetune.horizon=5"])
     assert cfg.finetune.horizon == 5 and cfg.finetune.num_envs == FINETUNE["num_envs"]
     assert ExperimentConfig().finetune.horizon == 16
+
+
+def test_the_critic_value_is_minus_the_discounted_min_q_in_the_losss_degrees():
+    from types import SimpleNamespace
+
+    from exojax.agents import ddpg
+    from exojax.agents.ddpg import networks
+
+    agent = ddpg.Config(critic_hidden=(8,), gamma=0.9)
+    critic = networks.Critic(hidden=(8,))
+    params = networks.init_critics(critic, jax.random.PRNGKey(0), 2, 3, 2)
+    params = jax.tree_util.tree_map(lambda x: x * 50.0, params)  # away from the near-zero output init
+    env = SimpleNamespace(config=SimpleNamespace(joint_weights=(1.0, 1.0, 2.0), actuated_sides=("r",),
+                                                 w_tracking=5.0))
+    actor = lambda w, obs: jnp.tanh(w * obs[:2])  # noqa: E731
+    state = SimpleNamespace(obs=jnp.asarray([0.3, -0.2, 0.5], jnp.float32))
+    w = jnp.asarray(0.7, jnp.float32)
+    a = actor(w, state.obs)
+    q = min(float(critic.apply(jax.tree_util.tree_map(lambda p, i=i: p[i], params), state.obs[None], a[None])[0])
+            for i in range(2))
+    mae = F.critic_value(params, None, agent, env, "mae", 4, actor)(w, state)
+    reward = F.critic_value(params, None, agent, env, "reward", 4, actor)(w, state)
+    np.testing.assert_allclose(float(reward), -(0.9 ** 4) * q, rtol=1e-5)
+    np.testing.assert_allclose(float(mae), -(0.9 ** 4) * q * (180 / np.pi) / (5.0 * 4.0), rtol=1e-5)
+    with pytest.raises(ConfigError, match="needs a scalar critic"):
+        F.critic_value(params, None, ddpg.Config(critic_type="c51"), env, "mae", 4, actor)

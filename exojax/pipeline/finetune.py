@@ -114,6 +114,53 @@ def loss_fn_of(env: Any, kind: str):
     return loss_fn
 
 
+def critic_value(critic_params: Any, normalizer: Any, agent: Any, env: Any, kind: str, horizon: int, apply_fn: Any):
+    """SHAC's tail from a DDPG critic: value(actor params, end state) = the loss expected after the horizon,
+    -gamma^H min_i Q_i(s_H, mu(s_H)) in the loss's units.
+
+    The critic estimates the discounted sum of rewards, r = -w_tracking sum_j w_j |e_j| (rad) inside
+    the band, so with the "mae" loss (sum_j w_j |e_j| in degrees over sum_j w_j per step) the
+    value is scaled by (180 / pi) / (w_tracking sum_j w_j); with "reward" it is -Q as it is.
+    `critic_params` are stacked (twin critics: the min, as TD3's targets); `normalizer` the run's
+    observation statistics (None: raw observations), `agent` the run's `ddpg.Config`.
+    """
+    import jax.numpy as jnp
+
+    from exojax.agents.ddpg import networks
+    from exojax.agents.ddpg.normalizer import normalize
+
+    if agent.critic_type != "mse":
+        raise ConfigError(f"finetune.value_weight: the run's critic is {agent.critic_type!r}; the value at the "
+                          "horizon's end needs a scalar critic (agent.critic_type = 'mse')")
+    critic = networks.Critic(hidden=tuple(agent.critic_hidden), layer_norm=agent.layer_norm)
+    weights = np.tile(env.config.joint_weights, len(env.config.actuated_sides))
+    scale = 1.0 if kind == "reward" else float(np.rad2deg(1.0) / (env.config.w_tracking * weights.sum()))
+    factor = -(agent.gamma ** horizon) * scale
+
+    def value(actor_params: Any, state: Any) -> Any:
+        obs = state.obs[None]
+        q = networks.apply_critics(critic, critic_params, normalize(normalizer, obs, agent.obs_clip),
+                                   apply_fn(actor_params, state.obs)[None])
+        return factor * jnp.min(q, axis=0)[0]
+
+    return value
+
+
+def run_critic_value(run_dir: Path, cfg: Any, env: Any, apply_fn: Any):
+    """`critic_value` of RUN's newest checkpoint: its target critics and observation statistics."""
+    from exojax.pipeline import runs
+    from exojax.pipeline.policy_io import restore_params
+
+    ckpt = run_dir / runs.CHECKPOINTS
+    if not ckpt.is_dir():
+        raise FileNotFoundError(f"{ckpt} does not exist: finetune.value_weight > 0 needs the run's checkpoints "
+                                "(its DDPG critic)")
+    params, _, _ = restore_params(cfg, env, ckpt)
+    normalizer = params.normalizer if cfg.agent.normalize_observations else None
+    return critic_value(params.target_critic, normalizer, cfg.agent, env, cfg.finetune.loss, cfg.finetune.horizon,
+                        apply_fn)
+
+
 def trainable(params: dict) -> tuple[Any, Any]:
     """(trainable layers, apply_fn(layers, obs)) of an exported policy's jnp params; the normalisation and any
     prior stay as exported."""
@@ -151,12 +198,13 @@ def finetune_run(run_dir: Path, out: Path, overrides: list[str], *, progress: bo
 
     cfg = load_config(run_dir, overrides)
     ft = cfg.finetune
-    claim_out(out, run_dir)
     env = finetune_env(cfg.env, ft.forward)
     exo = env.forward if ft.forward == "run" else env
     ctrl = C.policy(exo, run_dir / "policy")
     params, apply_fn = trainable(ctrl.params)
     loss_fn = loss_fn_of(exo, ft.loss)
+    value_fn = run_critic_value(run_dir, cfg, exo, apply_fn) if ft.value_weight > 0 else None
+    claim_out(out, run_dir)
     save_resolved(cfg, out / runs.CONFIG)
     t0 = time.perf_counter()
     state = apg.init(env, apply_fn, params, ft, seed=cfg.seed, spread_steps=exo.max_episode_length())
@@ -166,7 +214,7 @@ def finetune_run(run_dir: Path, out: Path, overrides: list[str], *, progress: bo
 
     def chunk(n: int):
         if n not in chunks:
-            chunks[n] = apg.make_chunk(env, apply_fn, loss_fn, ft, n)
+            chunks[n] = apg.make_chunk(env, apply_fn, loss_fn, ft, n, value_fn=value_fn)
         return chunks[n]
 
     rows, counts = [], []

@@ -7,8 +7,9 @@ can differentiate (MJX's is, with a one-iteration constraint solver).
 Public API:
 - `Config`: horizon, envs, updates, learning rate, gradient clip, loss, how objectives combine (config.py).
 - `init(env, apply_fn, params, config, *, seed, spread_steps) -> State` (leading axis = local devices).
-- `make_chunk(env, apply_fn, loss_fn, config, updates) -> chunk(state) -> (state, metrics)`;
-  run it with `exojax.agents.ddpg.run_chunks`, the one host loop.
+- `make_chunk(env, apply_fn, loss_fn, config, updates, value_fn=None) -> chunk(state) -> (state, metrics)`;
+  run it with `exojax.agents.ddpg.run_chunks`, the one host loop. `value_fn(params, end state)`:
+  the loss expected after the horizon (SHAC's tail, weighted by `config.value_weight`).
 - `SurrogateGradient(differentiable, forward)`: an env whose steps take `forward`'s values and
   `differentiable`'s derivatives (the accurate trajectory, gradients from the model JAX can
   differentiate).
@@ -17,8 +18,8 @@ Public API:
 """
 
 from exojax.agents.apg.config import Config
-from exojax.agents.apg.train import (AXIS, State, SurrogateGradient, gradient_stats, init, make_chunk, min_norm_weights,
-                                    optimizer, rollout_loss, simplex_projection, spread)
+from exojax.agents.apg.train import (AXIS, State, SurrogateGradient, ValueFn, gradient_stats, init, make_chunk,
+                                    min_norm_weights, optimizer, rollout_loss, simplex_projection, spread)
 
 __all__ = ["Config", "State", "AXIS", "init", "make_chunk", "gradient_stats", "optimizer", "rollout_loss", "spread",
-           "simplex_projection", "min_norm_weights", "SurrogateGradient"]
+           "simplex_projection", "min_norm_weights", "SurrogateGradient", "ValueFn"]

@@ -38,6 +38,11 @@ class Config:
     # more and its gradients were ~280x larger before the clip, so the default is "differentiable".
     forward: Literal["run", "differentiable"] = "differentiable"
     chunk_updates: int = 10  # updates per compiled chunk (one progress / metrics row each)
+    # SHAC's tail (Xu et al. 2022): add value_weight x a value function's estimate of the loss after the
+    # horizon (from the end state, discounted to the start) to each rollout's loss, so a short horizon
+    # still sees what its last actions cost later. `exojax finetune` takes the source run's DDPG critic;
+    # 0: off (the horizon's own loss alone).
+    value_weight: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("horizon", "num_envs", "num_updates", "chunk_updates"):
@@ -46,6 +51,8 @@ class Config:
                 raise ValueError(f"finetune.{name} = {v!r}: must be an integer >= 1")
         if not self.learning_rate > 0:
             raise ValueError(f"finetune.learning_rate = {self.learning_rate}: must be > 0")
+        if not (self.value_weight >= 0 and self.value_weight < float("inf")):
+            raise ValueError(f"finetune.value_weight = {self.value_weight}: must be finite and >= 0")
         if not self.max_grad_norm > 0:
             raise ValueError(f"finetune.max_grad_norm = {self.max_grad_norm}: must be > 0")
         if self.forward not in ("run", "differentiable"):

@@ -6,6 +6,7 @@ differentiable (MJX is JAX). One update, on every device:
 
     start = stop_gradient(env states)            # where the last update ended
     loss  = mean over envs and H steps of loss_fn(state after the step)
+            (+ value_weight x value_fn(end state) / H, the SHAC tail, where given)
     grads = pmean over devices of d loss / d params, clipped to max_grad_norm, Adam step
     env states <- the rollout's end states       # finished episodes reset (AutoResetWrapper)
 
@@ -33,6 +34,8 @@ AXIS = ENVS
 ApplyFn = Callable[[Any, jax.Array], jax.Array]
 # loss_fn(state after a step) -> (per-step objectives, shape (k,) or scalar, {name: per-step metric})
 LossFn = Callable[[Any], tuple[jax.Array, dict[str, jax.Array]]]
+# value_fn(actor params, end state) -> the loss expected after the horizon, discounted to the rollout's start
+ValueFn = Callable[[Any, Any], jax.Array]
 
 
 @struct.dataclass
@@ -135,25 +138,34 @@ def init(env: Any, apply_fn: ApplyFn, params: Any, config: Config, *, seed: int,
 
 
 def rollout(env: Any, apply_fn: ApplyFn, loss_fn: LossFn, params: Any, state: Any, horizon: int,
-            remat: bool) -> tuple[Any, jax.Array, dict[str, jax.Array]]:
-    """(end state, per-step objectives (horizon, k), per-step metrics) of one env from `state` (held constant)."""
+            remat: bool) -> tuple[Any, jax.Array, dict[str, jax.Array], jax.Array]:
+    """(end state, per-step objectives (horizon, k), per-step metrics, whether an episode ended inside the
+    horizon) of one env from `state` (held constant)."""
     step = jax.checkpoint(env.step) if remat else env.step
 
     def body(s, _):
         s1 = step(s, apply_fn(params, s.obs))
         loss, aux = loss_fn(s1)
-        return s1, (jnp.atleast_1d(loss), aux)
+        return s1, (jnp.atleast_1d(loss), aux, s1.done)
 
-    end, (losses, aux) = jax.lax.scan(body, jax.lax.stop_gradient(state), None, length=horizon)
-    return end, losses, aux
+    end, (losses, aux, done) = jax.lax.scan(body, jax.lax.stop_gradient(state), None, length=horizon)
+    return end, losses, aux, jnp.any(done > 0)
 
 
 def rollout_loss(env: Any, apply_fn: ApplyFn, loss_fn: LossFn, params: Any, state: Any, horizon: int,
-                 remat: bool) -> tuple[jax.Array, tuple[Any, dict[str, jax.Array]]]:
+                 remat: bool, value_fn: ValueFn | None = None, value_weight: float = 0.0
+                 ) -> tuple[jax.Array, tuple[Any, dict[str, jax.Array]]]:
     """Per-objective mean loss (k,) of one env over `horizon` steps from `state` (held constant), its end state
-    and metrics."""
-    end, losses, aux = rollout(env, apply_fn, loss_fn, params, state, horizon, remat)
-    return losses.mean(0), (end, {k: v.mean() for k, v in aux.items()})
+    and metrics; with `value_fn` and `value_weight` > 0 one more objective, the SHAC tail
+    value_weight x value_fn(end) / horizon, so the objectives sum to the horizon's loss plus the tail."""
+    end, losses, aux, ended = rollout(env, apply_fn, loss_fn, params, state, horizon, remat)
+    objectives = losses.mean(0)
+    if value_fn is not None and value_weight > 0:
+        # An episode that ended inside the horizon leaves the next episode's start as the end state, whose
+        # value is not this rollout's future: no tail then.
+        tail = jnp.where(ended, 0.0, value_weight * value_fn(params, end) / horizon)
+        objectives = jnp.concatenate([objectives, jnp.reshape(tail, (1,)).astype(objectives.dtype)])
+    return objectives, (end, {k: v.mean() for k, v in aux.items()})
 
 
 def simplex_projection(v: jax.Array) -> jax.Array:
@@ -177,12 +189,13 @@ def min_norm_weights(gram: jax.Array, iterations: int = 100) -> jax.Array:
     return jax.lax.fori_loop(0, iterations, body, jnp.full((k,), 1.0 / k))
 
 
-def _update(env: Any, apply_fn: ApplyFn, loss_fn: LossFn, config: Config):
+def _update(env: Any, apply_fn: ApplyFn, loss_fn: LossFn, config: Config, value_fn: ValueFn | None):
     opt = optimizer(config)
 
     def batch_objectives(params, states):
         losses, (ends, aux) = jax.vmap(
-            lambda s: rollout_loss(env, apply_fn, loss_fn, params, s, config.horizon, config.remat))(states)
+            lambda s: rollout_loss(env, apply_fn, loss_fn, params, s, config.horizon, config.remat, value_fn,
+                                   config.value_weight))(states)
         return losses.mean(0), (ends, {k: v.mean() for k, v in aux.items()})
 
     def update(st: State, _):
@@ -213,11 +226,15 @@ def _update(env: Any, apply_fn: ApplyFn, loss_fn: LossFn, config: Config):
 
 
 def make_chunk(env: Any, apply_fn: ApplyFn, loss_fn: LossFn, config: Config, updates: int, *,
-               devices: list[Any] | None = None) -> Callable[[State], tuple[State, dict[str, jax.Array]]]:
+               value_fn: ValueFn | None = None, devices: list[Any] | None = None
+               ) -> Callable[[State], tuple[State, dict[str, jax.Array]]]:
     """Compiled `chunk(state) -> (state, metrics)` of `updates` updates (metrics: means over the chunk,
-    `skipped` summed; the input state is donated)."""
+    `skipped` summed; the input state is donated). `value_fn`: the SHAC tail, needed when
+    `config.value_weight` > 0."""
+    if config.value_weight > 0 and value_fn is None:
+        raise ValueError(f"finetune.value_weight = {config.value_weight} needs a value function (value_fn)")
     env = _prepare(env)
-    update = _update(env, apply_fn, loss_fn, config)
+    update = _update(env, apply_fn, loss_fn, config, value_fn)
 
     def chunk(st: State):
         st, m = jax.lax.scan(update, st, None, length=updates)
