@@ -3,7 +3,8 @@
 Each trial is one `exojax finetune` of `docs/results/learner/preview16_single_2dev`'s run (seed 0)
 evaluated with `exojax evaluate DIR --stage 1,val --repetitions 2 --out EVAL` (80 Stage 1 and 128
 validation episodes; the source policy the same way). Arguments: NAME=EVAL_FOLDER[=RUN_FOLDER] per
-trial (RUN_FOLDER: the fine-tuned run, for its finetune.csv and run.json).
+trial (RUN_FOLDER: the fine-tuned run, for its finetune.csv and run.json). Trials already in
+selection.csv and not named again keep their rows.
 
     python experiments/finetune_selection.py source=runs/ev/src0 lr3e-5=runs/ev/ft0a=runs/ft_s0_a ...
 """
@@ -22,7 +23,8 @@ JOINTS = ("hip", "knee", "ankle")
 
 def main(argv: list[str]) -> None:
     """Copy each trial's overall tables and write selection.csv."""
-    rows = []
+    table = OUT.parent / "selection.csv"
+    rows = read_csv(table) if table.is_file() else []
     for arg in argv:
         name, ev, *run = arg.split("=")
         dest = OUT / name
@@ -37,9 +39,9 @@ def main(argv: list[str]) -> None:
             for r in read_csv(dest / f"{stage}_overall.csv"):
                 row[f"{stage}_{r['joint']}_deg"] = r["mae_deg_mean"]
                 row[f"{stage}_episodes"] = r["episodes"]
-        rows.append(row)
+        rows = [r for r in rows if r["trial"] != name] + [row]
     cols = ["trial"] + [f"{s}_{j}_deg" for s in ("stage1", "val") for j in JOINTS] + ["stage1_episodes", "val_episodes"]
-    write_csv(OUT.parent / "selection.csv", rows, cols)
+    write_csv(table, rows, cols)
 
 
 if __name__ == "__main__":
