@@ -99,3 +99,17 @@ def test_orbax_noise_is_silenced(monkeypatch, caplog):
         sys.unraisablehook(types.SimpleNamespace(exc_value=exc, exc_type=RuntimeError, exc_traceback=None,
                                                  err_msg=None, object=None))
     assert seen == [other]
+
+
+def test_env_shards_come_from_the_metadata_or_the_stored_arrays_of_an_older_checkpoint(tmp_path: Path):
+    import json
+
+    d = tmp_path / "checkpoints"
+    state = Tiny(params={"w": jnp.zeros((2, 5))}, buffer={"b": jnp.zeros((2, 3))}, iteration=jnp.asarray([4, 4]))
+    ck.save(d, state)
+    assert ck.env_shards(d) == 2
+    meta_file = d / "4" / "meta" / "metadata"  # a checkpoint written before the count was recorded
+    meta = json.loads(meta_file.read_text())
+    del meta["env_shards"]
+    meta_file.write_text(json.dumps(meta))
+    assert "env_shards" not in ck.load_meta(d) and ck.env_shards(d) == 2

@@ -92,14 +92,14 @@ def restore_template(cfg: ExperimentConfig, env: Any, checkpoint_dir: str | Path
     """The shape of a run's train state as its checkpoint holds it (`jax.eval_shape` of `ddpg.init`: nothing runs).
 
     The checkpoint's own env-shard count sets the leading axis (a sweep member placed on one
-    device has 1); a checkpoint that does not record it split its envs over every device.
+    device has 1; a checkpoint that does not record it: its arrays' stored leading axis).
     """
     import jax
 
     from exojax.agents import ddpg
-    from exojax.agents.ddpg.checkpoint import load_meta
+    from exojax.agents.ddpg.checkpoint import env_shards
 
-    shards = int(load_meta(checkpoint_dir, step).get("env_shards", jax.device_count()))
+    shards = env_shards(checkpoint_dir, step)
     if shards > jax.local_device_count():
         raise ConfigError(f"checkpoint {checkpoint_dir} splits its envs over {shards} devices, this process has "
                           f"{jax.local_device_count()}: run with EXOJAX_HOST_DEVICES={shards} to read it")

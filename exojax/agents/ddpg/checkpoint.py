@@ -292,6 +292,22 @@ def load_meta(directory: str | Path, step: int | None = None) -> dict:
             mgr.close()
 
 
+def env_shards(directory: str | Path, step: int | None = None) -> int:
+    """How many env shards a checkpoint's train state was split into: its metadata's `env_shards`, or for a
+    checkpoint written before that was recorded, the stored leading axis of its state's arrays."""
+    d = _dir(directory)
+    meta = load_meta(d, step)
+    if "env_shards" in meta:
+        return int(meta["env_shards"])
+    where = d / str(meta["step"]) / "state"
+    with _quiet_orbax():
+        stored = ocp.StandardCheckpointer().metadata(where.resolve()).item_metadata.tree
+    shapes = [v.shape for v in jax.tree.leaves(stored, is_leaf=lambda x: hasattr(x, "shape")) if len(v.shape)]
+    if not shapes:
+        raise ConfigError(f"checkpoint {where.parent}: no array in its state says how many env shards it holds")
+    return int(shapes[0][0])
+
+
 def load_extra(directory: str | Path, step: int, name: str, template: Any) -> Any:
     """The extra pytree `name` saved with checkpoint `step`, as host numpy arrays in `template`'s structure.
 
