@@ -225,6 +225,8 @@ FINETUNE_ROWS = (
      ("learner/expo08_preview16/members/*",)),
     ("impedance", "the same policies fine-tuned by gradients through MJX (`exojax finetune`)",
      ("finetune/members/*",)),
+    ("impedance", "the same, 128 envs per update, learning rate 1e-4, 400 updates",
+     ("finetune/envs128_lr1e-4/members/*",)),
 )
 # The driver with its damping in the actuator (`env.driver.damping = "implicit"`): MJX keeps that
 # damping implicit even while the motor saturates, native MuJoCo does not (summary only).
