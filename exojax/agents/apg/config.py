@@ -41,7 +41,7 @@ class Config:
     # SHAC's tail (Xu et al. 2022): add value_weight x a value function's estimate of the loss after the
     # horizon (from the end state, discounted to the start) to each rollout's loss, so a short horizon
     # still sees what its last actions cost later. `exojax finetune` takes the source run's DDPG critic;
-    # 0: off (the horizon's own loss alone).
+    # 0: off (the horizon's own loss alone). With combine = "pareto" the tail is one more objective.
     value_weight: float = 0.0
 
     def __post_init__(self) -> None:
