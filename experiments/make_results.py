@@ -216,6 +216,7 @@ LEARNER_ROWS = (
 # The driver's best option on the torque drive, in a run short enough for 15 minutes whole (summary only).
 TORQUE_ROWS = (
     ("torque", "DDPG, `default.toml` (goal preview 1, 2, 4; 1 M env steps)", ("default", "default_seeds/members/*")),
+    ("torque", "DDPG, `default.toml`, 400 k env steps", ("learner/torque_default_400k/members/*",)),
     ("torque", "DDPG, goal preview 1, 2, 4, 8, 16 (`env.obs.preview_steps`), 400 k env steps",
      ("learner/torque_preview16_400k/members/*",)),
 )
