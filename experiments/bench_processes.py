@@ -88,7 +88,7 @@ def measure() -> None:
     """Run every case once per round; write runs.csv, measure.log and each folder's run.json."""
     rows = []
     work = Path(tempfile.mkdtemp(prefix="bench-processes-"))
-    config = str(REPO / "experiments" / "default.toml")
+    config = os.path.relpath(REPO / "experiments" / "default.toml")  # run.json keeps argv: no machine path
     for rnd in range(1, ROUNDS + 1):
         for case, command, seeds, processes in CASES:
             name = f"{case}_{processes}proc"

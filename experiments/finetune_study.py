@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import shutil
 import sys
 import time
@@ -77,9 +78,10 @@ def finetune_member(member: Path, k: str, overrides: list[str], out: Path) -> Pa
     from exojax.pipeline.finetune import finetune_run
 
     dest = out / "members" / k
-    work = REPO / "runs" / "finetune_study" / k
+    # relative to the repository (main() works from there): the tables name the run folder they came from
+    work = Path("runs") / "finetune_study" / k
     if out != OUT:
-        work = REPO / "runs" / "finetune_study" / out.name / k
+        work = Path("runs") / "finetune_study" / out.name / k
     if not (work / "run.json").is_file():
         shutil.rmtree(work, ignore_errors=True)
         finetune_run(member, work, overrides)
@@ -132,6 +134,8 @@ def main() -> None:
     # One XLA device by default, as the published study ran (the CLI's default is two: other bits, twice the rate).
     p.add_argument("--host-devices", type=int, default=1, help="XLA host devices")
     a = p.parse_args()
+    a.sweep, a.published, a.out = a.sweep.resolve(), a.published.resolve(), a.out.resolve()
+    os.chdir(REPO)
     from exojax.devices import configure_host_devices
 
     configure_host_devices(a.host_devices)
