@@ -98,13 +98,18 @@ def finetune_env(env_cfg: Any, forward: str) -> Any:
     return SurrogateGradient(diff, ExoGaitEnv(env_cfg)) if forward == "run" else diff
 
 
+def tracked_weights(env: Any) -> np.ndarray:
+    """The reward's joint weights per tracked joint (hip, knee, ankle tiled over the actuated sides)."""
+    return np.tile(env.config.joint_weights, len(env.config.actuated_sides))
+
+
 def loss_fn_of(env: Any, kind: str):
     """Per-step objectives of the exo env: each tracked joint's weighted absolute error in degrees ("mae"; they sum
     to the weighted mean) or minus the reward."""
     import jax.numpy as jnp
 
     names = [f"abs_err_{n}_deg" for n in env.tracked_names]
-    w = jnp.asarray(np.tile(env.config.joint_weights, len(env.config.actuated_sides)), jnp.float32)
+    w = jnp.asarray(tracked_weights(env), jnp.float32)
 
     def loss_fn(state):
         err = jnp.stack([state.metrics[n] for n in names])
@@ -133,8 +138,7 @@ def critic_value(critic_params: Any, normalizer: Any, agent: Any, env: Any, kind
         raise ConfigError(f"finetune.value_weight: the run's critic is {agent.critic_type!r}; the value at the "
                           "horizon's end needs a scalar critic (agent.critic_type = 'mse')")
     critic = networks.Critic(hidden=tuple(agent.critic_hidden), layer_norm=agent.layer_norm)
-    weights = np.tile(env.config.joint_weights, len(env.config.actuated_sides))
-    scale = 1.0 if kind == "reward" else float(np.rad2deg(1.0) / (env.config.w_tracking * weights.sum()))
+    scale = 1.0 if kind == "reward" else float(np.rad2deg(1.0) / (env.config.w_tracking * tracked_weights(env).sum()))
     factor = -(agent.gamma ** horizon) * scale
 
     def value(actor_params: Any, state: Any) -> Any:
