@@ -1,7 +1,7 @@
 """`exojax evaluate`: Stage 1 / Stage 2 tables and figures for a run or a baseline controller.
 
     exojax evaluate DIR [--stage 1|2|val|all|1,val...|robust] [--patterns FOLDER] [--timing assigned|own]
-                        [--controller policy|pd|computed-torque|oracle|zero] [--engine mjx|mujoco]
+                        [--controller policy|pd|computed-torque|oracle|mpc|zero] [--engine mjx|mujoco]
                         [--seed N] [--repetitions N] [--out PARENT] [--force]
     exojax evaluate --config experiments/default.toml --controller pd --out DIR [...]
 
@@ -44,8 +44,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "each pattern at its own stride time and speed class (default: assigned for the "
                              "shipped unseen set, own for a --patterns folder); the assignment is printed and "
                              "written to settings.json and stage2.md")
-    parser.add_argument("--controller", choices=("policy", "pd", "computed-torque", "oracle", "zero"), default=None,
-                        help="controller (default: policy for a run, pd with --config)")
+    parser.add_argument("--controller", choices=("policy", "pd", "computed-torque", "oracle", "mpc", "zero"),
+                        default=None,
+                        help="controller (default: policy for a run, pd with --config); mpc = sampling MPC on the "
+                             "simulator itself around the run's policy, or around the driver with --config "
+                             "(exojax.eval.mpc; evaluation only, slow: use --repetitions 1)")
+    parser.add_argument("--mpc", default=None, metavar="HORIZON,SAMPLES,KNOTS,SIGMA",
+                        help="the planner of --controller mpc (default 16,32,4,0.5: 32 sequences over 16 control "
+                             "steps, perturbations of sigma 0.5 held over 4 pieces)")
     parser.add_argument("--engine", choices=("mjx", "mujoco"), default="mjx",
                         help="mjx (batched, default) or native mujoco (the exported numpy policy)")
     parser.add_argument("--seed", type=int, default=None, help="protocol seed (default: the config's eval.seed)")
@@ -70,12 +76,14 @@ def run(args: argparse.Namespace) -> int:
     if args.stage == "robust":
         return _run_robust(args)
     stages = parse_stages(args.stage, option="--stage")
+    mpc_settings = _mpc_settings(args.mpc, args.controller)
     if args.run_dir is not None:
         if args.config is not None:
             raise ConfigError("give either a run folder DIR or --config, not both")
         summary = evaluate_run(args.run_dir, stages=stages, controller=args.controller or "policy",
                                engine=args.engine, patterns=args.patterns, seed=args.seed,
-                               repetitions=args.repetitions, timing=args.timing, force=args.force, out=args.out)
+                               repetitions=args.repetitions, timing=args.timing, force=args.force, out=args.out,
+                               mpc_settings=mpc_settings)
     else:
         controller, cfg = _baseline_config(args)
         out = args.out / output_name(controller, args.engine, args.patterns)
@@ -85,9 +93,28 @@ def run(args: argparse.Namespace) -> int:
                            repetitions=cfg.eval.repetitions if args.repetitions is None else args.repetitions,
                            unseen_set=cfg.eval.unseen_set, validation_set=cfg.eval.validation_set,
                            timing=args.timing, force=args.force,
-                           header={"config": str(args.config) if args.config else "defaults"})
+                           header={"config": str(args.config) if args.config else "defaults"},
+                           mpc_settings=mpc_settings)
     print(format_summary(summary))
     return 0
+
+
+def _mpc_settings(text: str | None, controller: str | None):
+    """`--mpc HORIZON,SAMPLES,KNOTS,SIGMA` as `exojax.eval.mpc.Settings` (None without it)."""
+    if text is None:
+        return None
+    if controller != "mpc":
+        raise ConfigError(f"--mpc {text}: applies to --controller mpc only")
+    from exojax.eval.mpc import Settings
+
+    parts = text.split(",")
+    try:
+        horizon, samples, knots, sigma = int(parts[0]), int(parts[1]), int(parts[2]), float(parts[3])
+    except (ValueError, IndexError):
+        raise ConfigError(f"--mpc {text}: expected HORIZON,SAMPLES,KNOTS,SIGMA, e.g. 16,32,4,0.5") from None
+    if len(parts) != 4:
+        raise ConfigError(f"--mpc {text}: expected 4 comma-separated values, got {len(parts)}")
+    return Settings(horizon, samples, knots, sigma)
 
 
 def _baseline_config(args: argparse.Namespace) -> tuple[str, Any]:

@@ -14,6 +14,8 @@ per-episode params (the PD gain search runs every grid point in one program).
   controller with a perfect model of the exo and body, see `computed_torque`).
 - `policy`: the exported actor (DIR/policy) rebuilt as a jnp MLP, the same forward as
   the numpy loader `exojax.policy` (an ensemble folder: the mean of its members' actions).
+- `mpc`: sampling model-predictive control on the simulator itself (`exojax.eval.mpc`), around
+  the driver (zero action) or around a run's policy: an evaluation-only floor, MJX only.
 
 On the impedance drive (`env.drive = "impedance"`) the baselines run inside the physics loop
 as the driver's feedback law, with zero action (`env_config_for`): `pd` is the driver itself,
@@ -36,11 +38,12 @@ import numpy as np
 
 from exojax import policy as np_policy
 from exojax.config import ConfigError
+from exojax.eval import mpc as mpc_planner
 from exojax.eval.desired import desired_state
 from exojax.sim import driver, env_config
 from exojax.sim.observation import feature_indices
 
-NAMES = ("zero", "pd", "computed-torque", "oracle", "policy")
+NAMES = ("zero", "pd", "computed-torque", "oracle", "policy", "mpc")
 
 # PD gains per joint (hip, knee, ankle), from the grid search in `exojax.eval.tune`.
 PD_KP, PD_KD = env_config.PD_KP, env_config.PD_KD
@@ -232,6 +235,26 @@ def policy_of(env, pol: np_policy.Policy, where: str = "policy") -> Controller:
     return Controller("policy", policy_fn, _member_params(pol))
 
 
+def mpc(env, settings: mpc_planner.Settings | None = None, *, policy_dir: str | Path | None = None) -> Controller:
+    """Sampling MPC on `env` itself around the exported policy in `policy_dir`, or around zero action.
+
+    Zero action is the driver alone on the impedance drive; on the torque drive it is no exo
+    torque, so there a policy is required.
+    """
+    settings = mpc_planner.Settings() if settings is None else settings
+    if policy_dir is None:
+        if env.config.drive != "impedance":
+            raise ConfigError("controller 'mpc' without a policy plans around zero action, which on the torque drive "
+                              "is no exo torque: use env.drive = \"impedance\" or a run folder (its policy)")
+        n = env.action_size
+        nominal, params = (lambda p, obs: jnp.zeros((n,), obs.dtype)), {}
+    else:
+        params, pol = policy_params(policy_dir)
+        _check_policy(env, pol, str(policy_dir))
+        nominal = actor_forward
+    return Controller("mpc", mpc_planner.make_fn(env, nominal, settings), {"nominal": params})
+
+
 def env_config_for(name: str, config: env_config.EnvConfig) -> env_config.EnvConfig:
     """The env a controller is evaluated on: the run's, except zero (torque drive, the user alone)
     and the physics-rate baselines (the impedance driver's feedback set to the controller)."""
@@ -248,8 +271,10 @@ def env_config_for(name: str, config: env_config.EnvConfig) -> env_config.EnvCon
     return config
 
 
-def make(name: str, env, *, policy_dir: str | Path | None = None) -> Controller:
-    """Controller `name` (one of NAMES) for `env` (built from `env_config_for(name, ...)`), with its tuned defaults."""
+def make(name: str, env, *, policy_dir: str | Path | None = None,
+         mpc_settings: mpc_planner.Settings | None = None) -> Controller:
+    """Controller `name` (one of NAMES) for `env` (built from `env_config_for(name, ...)`), with its tuned defaults
+    (`mpc_settings`: the planner of `mpc`, default `exojax.eval.mpc.Settings()`)."""
     if name in ("pd", "computed-torque", "oracle") and env.config.drive == "impedance":
         feedback = env.config.driver.feedback
         if feedback != name:
@@ -269,4 +294,6 @@ def make(name: str, env, *, policy_dir: str | Path | None = None) -> Controller:
         if policy_dir is None:
             raise ConfigError("controller 'policy' needs a policy folder (DIR/policy)")
         return policy(env, policy_dir)
+    if name == "mpc":
+        return mpc(env, mpc_settings, policy_dir=policy_dir)
     raise ConfigError(f"controller {name!r}: must be one of {', '.join(NAMES)}")

@@ -96,6 +96,8 @@ def make(name: str, env: NativeExoGaitEnv, *, policy_dir: str | Path | None = No
         return zero(env)
     if name == "oracle":
         raise ConfigError("controller 'oracle' runs on the impedance drive only")
+    if name == "mpc":
+        raise ConfigError("controller 'mpc' plans on the MJX env's own step: use --engine mjx")
     baselines = {"zero": zero, "pd": pd, "computed-torque": computed_torque}
     if name in baselines:
         return baselines[name](env)

@@ -317,12 +317,14 @@ def evaluate(env_config, out_dir: str | Path, *, stages=(1, 2), controller: str 
              patterns: str | Path | None = None, seed: int = 0, scales=SCALES, repetitions: int = REPETITIONS,
              unseen_set: str = "unseen", validation_set: str = "validation", policy_dir: str | Path | None = None,
              metrics_csv: Path | None = None, batch_size: int = 200, header: dict | None = None,
-             timing: str | None = None, force: bool = False, stream: TextIO | None = None) -> dict:
+             timing: str | None = None, force: bool = False, stream: TextIO | None = None,
+             mpc_settings=None) -> dict:
     """Run `controller` on the protocol's `stages` (1, 2, "val") for `env_config`; write everything to `out_dir`.
 
     timing: Stage 2 and validation timing (`TIMINGS`; default `default_timing`; the validation
     set is the shipped one, or `validation_set`, never `patterns`). force: replace an
     evaluation with other settings in `out_dir`. Progress and the plan go to `stream` (stderr).
+    mpc_settings: the planner of controller `mpc` (`exojax.eval.mpc.Settings`, default its defaults).
     """
     from exojax import gait
     from exojax.eval import controllers as C
@@ -362,6 +364,13 @@ def evaluate(env_config, out_dir: str | Path, *, stages=(1, 2), controller: str 
         if stage in (2, "val"):
             rows = assignment(pats, override if override is not None and stage == 2 else held_out)
         plans.append((stage, pats, prot, rows))
+    if controller == "mpc":
+        from exojax.eval.mpc import Settings
+
+        mpc_settings = Settings() if mpc_settings is None else mpc_settings
+        header = {**(header or {}), "mpc": ", ".join(f"{k} {v}" for k, v in mpc_settings.as_dict().items())}
+    elif mpc_settings is not None:
+        raise ConfigError(f"mpc settings given for controller {controller!r}: they apply to controller 'mpc' only")
     settings = {"controller": controller, "engine": engine, "drive": env_config.drive, "seed": seed,
                 "patterns": str(Path(patterns).resolve()) if patterns is not None else "dataset sets",
                 **(header or {}), "stages": list(stages), "scales": list(scales), "repetitions": repetitions,
@@ -379,7 +388,7 @@ def evaluate(env_config, out_dir: str | Path, *, stages=(1, 2), controller: str 
         t0 = time.perf_counter()
         try:
             result = _rollout(engine, env_config, model, pats, baseline, prot, controller, policy_dir=policy_dir,
-                              seed=seed, batch_size=batch_size, progress=progress)
+                              seed=seed, batch_size=batch_size, progress=progress, mpc_settings=mpc_settings)
         finally:
             progress.close()
         wall = time.perf_counter() - t0
@@ -410,23 +419,24 @@ def _prepare_output(out_dir: Path, settings: dict[str, Any], rows: dict[Any, lis
     (out_dir / SETTINGS).write_text(json.dumps({**settings, "stages": stages, **assigned}, indent=2) + "\n")
 
 
-def stage_env(env_config, model, pats, baseline, controller: str, *, policy_dir=None):
+def stage_env(env_config, model, pats, baseline, controller: str, *, policy_dir=None, mpc_settings=None):
     """(env, controller) of one stage in MJX, as `evaluate` runs it: an ExoGaitEnv on the stage's
     patterns (env_config from `controllers.env_config_for(controller, ...)`) and `controllers.make`."""
     from exojax.eval import controllers as C
     from exojax.sim.env import ExoGaitEnv
 
     env = ExoGaitEnv(env_config, model=model, desired=pats, baseline=baseline)
-    return env, C.make(controller, env, policy_dir=policy_dir)
+    return env, C.make(controller, env, policy_dir=policy_dir, mpc_settings=mpc_settings)
 
 
 def _rollout(engine: str, env_config, model, pats, baseline, prot, controller: str, *, policy_dir, seed: int,
-             batch_size: int, progress: Callable[[int, int], None]):
+             batch_size: int, progress: Callable[[int, int], None], mpc_settings=None):
     """Build the env of one stage and run its protocol (the compile and the rollouts)."""
     if engine == "mjx":
         from exojax.eval.rollout import run_protocol
 
-        env, ctrl = stage_env(env_config, model, pats, baseline, controller, policy_dir=policy_dir)
+        env, ctrl = stage_env(env_config, model, pats, baseline, controller, policy_dir=policy_dir,
+                              mpc_settings=mpc_settings)
         return run_protocol(env, prot, ctrl, seed=seed, batch_size=batch_size, progress=progress)
     from exojax.eval import native_rollout as N
     from exojax.sim.native import NativeExoGaitEnv
@@ -448,7 +458,7 @@ def _load_run_config(run_dir: Path):
 def evaluate_run(run_dir: str | Path, *, stages=(1, 2), controller: str = "policy", engine: str = "mjx",
                  patterns: str | Path | None = None, seed: int | None = None,
                  repetitions: int | None = None, timing: str | None = None, force: bool = False,
-                 out: str | Path | None = None) -> dict:
+                 out: str | Path | None = None, mpc_settings=None) -> dict:
     """Evaluate a run folder: writes DIR/eval/<controller>[-mujoco][-<patterns>]/; returns the summary.
 
     The env, protocol seed (default: the run's eval.seed), scales, repetitions and the unseen
@@ -458,12 +468,13 @@ def evaluate_run(run_dir: str | Path, *, stages=(1, 2), controller: str = "polic
     run_dir = Path(run_dir)
     cfg = _load_run_config(run_dir)
     policy_dir = run_dir / "policy"
-    if controller == "policy" and not (policy_dir / "manifest.json").is_file():
+    if controller in ("policy", "mpc") and not (policy_dir / "manifest.json").is_file():
         raise FileNotFoundError(f"{policy_dir}/manifest.json does not exist: export the run first (exojax export)")
     folder = (run_dir / "eval" if out is None else Path(out)) / output_name(controller, engine, patterns)
     return evaluate(cfg.env, folder, stages=stages, controller=controller, engine=engine, patterns=patterns,
                     seed=cfg.eval.seed if seed is None else seed, scales=cfg.eval.scales,
                     repetitions=cfg.eval.repetitions if repetitions is None else repetitions,
                     unseen_set=cfg.eval.unseen_set, validation_set=cfg.eval.validation_set,
-                    policy_dir=policy_dir if controller == "policy" else None,
-                    metrics_csv=run_dir / "metrics.csv", header={"run": str(run_dir)}, timing=timing, force=force)
+                    policy_dir=policy_dir if controller in ("policy", "mpc") else None,
+                    metrics_csv=run_dir / "metrics.csv", header={"run": str(run_dir)}, timing=timing, force=force,
+                    mpc_settings=mpc_settings)
