@@ -220,6 +220,15 @@ TORQUE_ROWS = (
     ("torque", "DDPG, goal preview 1, 2, 4, 8, 16 (`env.obs.preview_steps`), 400 k env steps",
      ("learner/torque_preview16_400k/members/*",)),
 )
+# Sampling MPC on the simulator (`--controller mpc`, docs/results/driver/mpc_floor/): one repetition per
+# pattern x scale, so every row here runs the same 40 / 64 / 112 episodes (summary only).
+MPC_ROWS = (
+    ("impedance", "PD driver, zero action (`pd`)", ("driver/mpc_floor/pd",)),
+    ("impedance", "sampling MPC around the driver: knows the model and the user, 32 plans over 16 control steps",
+     ("driver/mpc_floor/mpc",)),
+    ("impedance", "DDPG, expo 0.8, goal preview to 16 steps, member 0", ("driver/mpc_floor/ddpg/policy",)),
+    ("impedance", "sampling MPC around that DDPG policy (the same planner)", ("driver/mpc_floor/ddpg/mpc",)),
+)
 # Gradient fine-tuning (`exojax finetune`, docs/results/finetune/) of the preview-16 members (summary only).
 FINETUNE_ROWS = (
     ("impedance", "DDPG, expo 0.8, goal preview to 16 steps (the source policies)",
@@ -364,6 +373,13 @@ def build() -> str:
         out += ["The driver's best learner option on the torque drive, in a run short enough for 15 minutes "
                 "with compile and evaluation (seeds 0-2 as one sweep; `docs/results/learner/`):", ""] + torque + [""]
         out += sweep_time_lines(TORQUE_ROWS[1:], shared=False) + [""]
+    floor = drive_table(MPC_ROWS, paper=False)
+    if floor:
+        out += ["A controller that knows everything the simulator knows (`exojax evaluate --controller mpc`: at every "
+                "control step, 32 action sequences tried on the MJX env itself over the next 16 control steps, the "
+                "best one's first action applied; `docs/results/driver/mpc_floor/`), on one repetition of each "
+                "protocol (40 Stage 1, 64 validation, 112 Stage 2 episodes; the same episodes in every row):", ""]
+        out += floor + [""]
     tuned = drive_table(FINETUNE_ROWS, paper=False)
     if tuned and _seed_folders(FINETUNE_ROWS[1][2]):
         out += ["Gradient fine-tuning of the best driver policies (`exojax finetune`: backpropagation through "

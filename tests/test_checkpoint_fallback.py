@@ -113,3 +113,18 @@ def test_env_shards_come_from_the_metadata_or_the_stored_arrays_of_an_older_chec
     del meta["env_shards"]
     meta_file.write_text(json.dumps(meta))
     assert "env_shards" not in ck.load_meta(d) and ck.env_shards(d) == 2
+
+
+def test_state_only_restore_skips_the_buffer(ckdir: Path):
+    """`buffer=False` reads the state item alone: a step whose buffer is damaged still gives its params."""
+    files = [f for f in (ckdir / "3" / "buffer").rglob("*") if f.is_file() and f.parent.name == "d"]
+    assert files
+    for f in files:
+        f.write_bytes(f.read_bytes()[: f.stat().st_size // 2])
+    template = _state(0)
+    state, meta = ck.restore(ckdir, template, buffer=False)
+    assert meta["step"] == 3 and int(state.iteration[0]) == 3
+    assert np.array_equal(np.asarray(state.params["w0"]), np.full((64,), 3.0))
+    assert state.buffer is template.buffer  # not read: the template's own
+    with pytest.raises(ValueError, match="corrupt"):  # reading the buffer too finds the damage
+        ck.restore(ckdir, template, step=3)

@@ -120,7 +120,7 @@ def restore_params(cfg: ExperimentConfig, env: Any, checkpoint_dir: str | Path, 
     if ddpg.latest_step(checkpoint_dir) is None:
         raise FileNotFoundError(f"no checkpoint in {checkpoint_dir} (was the run trained past its first "
                                 "checkpoint?)")
-    state, _ = ddpg.restore(checkpoint_dir, restore_template(cfg, env, checkpoint_dir, step), step=step)
+    state, _ = ddpg.restore(checkpoint_dir, restore_template(cfg, env, checkpoint_dir, step), step=step, buffer=False)
     return ddpg.unreplicate(state.params), ddpg.iteration_of(state), ddpg.env_steps_of(state)
 
 

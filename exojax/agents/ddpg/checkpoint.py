@@ -109,12 +109,13 @@ def _jsonable(v: Any) -> Any:
 
 
 def restore(directory: str | Path, template: TrainState, *, step: int | None = None,
-            warn: Callable[[str], None] | None = None) -> tuple[TrainState, dict]:
+            warn: Callable[[str], None] | None = None, buffer: bool = True) -> tuple[TrainState, dict]:
     """Load a checkpoint into the structure (and devices) of `template`; returns (state, meta).
 
     Without `step`, the newest intact checkpoint: a damaged newer one is skipped with a
-    one-line warning through `warn` (default: stderr). Without a saved buffer, the
-    template's buffer (normally empty) is kept. Raises FileNotFoundError / ValueError
+    one-line warning through `warn` (default: stderr). Without a saved buffer, or with
+    `buffer=False` (export, fine-tuning: the replay buffer is most of a checkpoint's bytes and
+    they need none of it), the template's buffer is kept. Raises FileNotFoundError / ValueError
     naming the path when missing or unreadable (every step folder, when none is intact).
     """
     d = _dir(directory)
@@ -128,10 +129,11 @@ def restore(directory: str | Path, template: TrainState, *, step: int | None = N
     if not steps:
         raise FileNotFoundError(f"no checkpoint in {d}")
     targets = {"state": _targets(template.replace(buffer=None)), "buffer": _targets(template.buffer)}
-    step, meta, loaded = _read_newest_intact(d, [step] if step is not None else steps, warn or _warn, targets)
+    step, meta, loaded = _read_newest_intact(d, [step] if step is not None else steps, warn or _warn, targets,
+                                             buffer)
     where = d / str(step)
     state = _fill(template.replace(buffer=None), loaded["state"], where, "state")
-    buf = _fill(template.buffer, loaded["buffer"], where, "buffer") if meta.get("has_buffer") else template.buffer
+    buf = _fill(template.buffer, loaded["buffer"], where, "buffer") if "buffer" in loaded else template.buffer
     return state.replace(buffer=buf), meta
 
 
@@ -145,12 +147,12 @@ def _targets(template: Any) -> dict[str, Any]:
 
 
 def _read_newest_intact(d: Path, steps: list[int], warn: Callable[[str], None],
-                        targets: dict[str, Any]) -> tuple[int, dict, dict]:
+                        targets: dict[str, Any], buffer: bool) -> tuple[int, dict, dict]:
     """(step, meta, arrays) of the first readable step of `steps`; warns about the damaged ones before it."""
     bad: list[str] = []
     for step in steps:
         try:
-            meta, loaded = _read(d, step, targets)
+            meta, loaded = _read(d, step, targets, buffer)
         except ValueError as err:
             bad.append(str(err))
             continue
@@ -162,10 +164,11 @@ def _read_newest_intact(d: Path, steps: list[int], warn: Callable[[str], None],
     raise ConfigError(f"no intact checkpoint in {d}: " + "; ".join(bad))
 
 
-def _read(d: Path, step: int, targets: dict[str, Any]) -> tuple[dict, dict]:
-    """(meta, arrays) of one step; ValueError naming its folder when any part is damaged.
+def _read(d: Path, step: int, targets: dict[str, Any], buffer: bool = True) -> tuple[dict, dict]:
+    """(meta, arrays) of one step; ValueError naming its folder when any part it reads is damaged.
 
-    targets: per item ("state", "buffer"), the abstract arrays to read into (`_targets`).
+    targets: per item ("state", "buffer"), the abstract arrays to read into (`_targets`);
+    the buffer is read only with `buffer` and when the step saved one.
     """
     where = d / str(step)
     with _quiet_orbax():
@@ -173,7 +176,7 @@ def _read(d: Path, step: int, targets: dict[str, Any]) -> tuple[dict, dict]:
         try:
             meta = mgr.restore(step, args=ocp.args.Composite(meta=ocp.args.JsonRestore()))["meta"]
             items = {"state": ocp.args.StandardRestore(targets["state"])}
-            if meta.get("has_buffer"):
+            if buffer and meta.get("has_buffer"):
                 items["buffer"] = ocp.args.StandardRestore(targets["buffer"])
             loaded = mgr.restore(step, args=ocp.args.Composite(**items))
         except Exception as err:  # orbax raises many types for damaged files
