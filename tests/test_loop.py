@@ -38,6 +38,7 @@ def test_chunks_to_the_end_with_a_shorter_last_one_and_checkpoints_every_k():
     assert [t.checkpoint for t in ticks] == [False, True, False, True, True]  # and always the last chunk
     assert [t.final for t in ticks] == [False] * 4 + [True]
     assert int(loop.state.iteration[0]) == 23 and loop.chunks_run == 5 and loop.train_s > 0
+    assert 0 < loop.cpu_s  # this process's CPU time over the same chunks
     assert all(t.eta_s >= 0 for t in ticks) and ticks[-1].eta_s == 0
 
 

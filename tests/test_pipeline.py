@@ -13,6 +13,7 @@ import dataclasses
 
 import json
 import math
+import os
 import shutil
 from pathlib import Path
 
@@ -107,6 +108,10 @@ def test_train_writes_run_folder(full_run: Path):
     info = runs.read_run_json(full_run)
     assert info["status"] == "complete" and info["devices"] == jax.device_count()
     assert info["attempts"][0]["chunk_compile_s"] > 0
+    attempt = info["attempts"][0]  # CPU over wall of the training chunks: some, and no more than every core
+    assert 0 < attempt["train_cpu_s"] and 0 < attempt["train_cpu_pct"] <= 100 * (os.cpu_count() or 1) + 5
+    assert attempt["train_cpu_pct"] == pytest.approx(100 * attempt["train_cpu_s"] / attempt["train_s"], abs=1.0)
+    assert "CPU " in log
     from exojax.agents import ddpg
 
     assert ddpg.latest_step(full_run / runs.CHECKPOINTS) == 200

@@ -153,7 +153,7 @@ def test_sigterm_during_training_records_an_interrupted_sweep(tmp_path: Path, mo
 
     class Killed:  # the host loop, stopped by the scheduler before its first chunk ends
         def __init__(self, chunk, state, **kw) -> None:
-            self.state, self.done_iters, self.chunks_run, self.train_s = state, 0, 0, 0.0
+            self.state, self.done_iters, self.chunks_run, self.train_s, self.cpu_s = state, 0, 0, 0.0, 0.0
 
         def __iter__(self):
             os.kill(os.getpid(), signal.SIGTERM)

@@ -103,6 +103,11 @@ class Progress:
             self.bar.close()
 
 
+def cpu_percent(cpu_s: float, wall_s: float) -> float:
+    """CPU time over wall time in percent (100 per busy core); NaN without wall time."""
+    return 100.0 * cpu_s / wall_s if wall_s > 0 else math.nan
+
+
 @dataclasses.dataclass(frozen=True)
 class AttemptResult:
     """What a training attempt did."""
@@ -165,7 +170,7 @@ class TrainingAttempt:
         self.ckdir = root / runs.CHECKPOINTS
         self.joints = tracked_joints(cfg.env)
         self.columns = mlib.columns(self.joints, validation=cfg.train.eval_every > 0)
-        self.init_s = self.compile_s = self.train_s = 0.0
+        self.init_s = self.compile_s = self.train_s = self.cpu_s = 0.0
         self.chunks_run = self.done_iters = 0
         self.resumed = False
         self.writer = runs.writes_here()  # processes 1.. of a multi-process run train, and write nothing
@@ -328,17 +333,18 @@ class TrainingAttempt:
                 newest = f"the newest in {self.ckdir}"
             self.log(f"interrupted at env step {loop.done_iters * cfg.agent.num_envs:,d}; newest checkpoint: "
                      f"{newest}; continue with `exojax {self.command} --resume {self.root}`")
-            self.finish("interrupted", loop.chunks_run, loop.train_s)
+            self.finish("interrupted", loop.chunks_run, loop.train_s, loop.cpu_s)
             raise
         self._close(prog, boards)
         jax.block_until_ready(loop.state)
-        self.chunks_run, self.train_s = loop.chunks_run, loop.train_s
+        self.chunks_run, self.train_s, self.cpu_s = loop.chunks_run, loop.train_s, loop.cpu_s
         steps = loop.chunks_run * n * cfg.agent.num_envs * k
         if loop.chunks_run:
             rate = steps / loop.train_s if loop.train_s > 0 else math.nan
             every = " (all members)" if self.stacked else ""
             self.log(f"this attempt: {loop.chunks_run} chunks, {steps:,d} env steps{every} in {loop.train_s:.1f} s "
-                     f"({rate:,.0f} env steps/s) + compile {self.init_s + self.compile_s:.1f} s")
+                     f"({rate:,.0f} env steps/s, CPU {cpu_percent(loop.cpu_s, loop.train_s):.0f} %) + compile "
+                     f"{self.init_s + self.compile_s:.1f} s")
         self.done_iters = loop.done_iters
         complete = loop.done_iters >= self.total_iters
         if not complete:
@@ -397,14 +403,19 @@ class TrainingAttempt:
         for board in boards:
             board.close()
 
-    def finish(self, status: str, chunks_run: int | None = None, train_s: float | None = None) -> AttemptResult:
-        """Record `status` (running / stopped / interrupted / complete) and this process's timings in run.json."""
+    def finish(self, status: str, chunks_run: int | None = None, train_s: float | None = None,
+               cpu_s: float | None = None) -> AttemptResult:
+        """Record `status` (running / stopped / interrupted / complete) and this process's timings in run.json
+        (`train_cpu_pct`: CPU time over wall time of the training chunks, 200 = two cores busy)."""
         chunks_run = self.chunks_run if chunks_run is None else chunks_run
         train_s = self.train_s if train_s is None else train_s
+        cpu_s = self.cpu_s if cpu_s is None else cpu_s
         self.info["status"] = status
         self.info[runs.ATTEMPTS][-1].update({"ended": time.strftime("%Y-%m-%d %H:%M:%S"), "status": status,
                                           "init_compile_s": round(self.init_s, 3),
-                                          "chunk_compile_s": round(self.compile_s, 3), "train_s": round(train_s, 3)})
+                                          "chunk_compile_s": round(self.compile_s, 3), "train_s": round(train_s, 3),
+                                          "train_cpu_s": round(cpu_s, 3),
+                                          "train_cpu_pct": round(cpu_percent(cpu_s, train_s), 1)})
         self._write_run_json()
         return AttemptResult(self.root, status == "complete", self.done_iters * self.cfg.agent.num_envs,
                              self.total_steps, chunks_run, self.compile_s, train_s, self.init_s)

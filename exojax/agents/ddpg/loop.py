@@ -84,8 +84,10 @@ def timing(tick: Tick, env_steps_per_iteration: int, updates_per_iteration: int)
 class ChunkLoop:
     """Iterate to run the chunks: each step yields (host metrics, Tick); `state` is the state after it.
 
-    Built by `run_chunks`. `state`, `done_iters`, `chunks_run` and `train_s` stay readable
-    after the loop ends or is interrupted (KeyboardInterrupt passes through).
+    Built by `run_chunks`. `state`, `done_iters`, `chunks_run`, `train_s` and `cpu_s` (this
+    process's user + system CPU time over the same chunks, all threads: cpu_s / train_s = 2 is
+    both cores of a 2-core machine busy) stay readable after the loop ends or is interrupted
+    (KeyboardInterrupt passes through).
     """
 
     def __init__(self, chunk: Callable[[int], Callable[[Any], tuple[Any, Any]]], state: Any, *, total_iters: int,
@@ -96,16 +98,17 @@ class ChunkLoop:
         self.total_iters, self.chunk_iters = total_iters, chunk_iters
         self.checkpoint_every, self.stop_after = checkpoint_every, stop_after
         self.done_iters = iteration_of(state)
-        self.chunks_run, self.train_s = 0, 0.0
+        self.chunks_run, self.train_s, self.cpu_s = 0, 0.0, 0.0
 
     def __iter__(self) -> Iterator[tuple[dict[str, Any], Tick]]:
         while self.done_iters < self.total_iters and (self.stop_after is None or self.chunks_run < self.stop_after):
             n = min(self.chunk_iters, self.total_iters - self.done_iters)
             fn = self._chunk(n)
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             self.state, m = fn(self.state)  # the old state is donated: keep only the new one
             row = host_metrics(m)  # blocks until the chunk is done
             dt = time.perf_counter() - t0
+            self.cpu_s += time.process_time() - c0
             self.done_iters += n
             self.chunks_run += 1
             self.train_s += dt
