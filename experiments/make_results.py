@@ -227,7 +227,6 @@ MPC_ROWS = (
     ("impedance", "sampling MPC around the driver: knows the model and the user, 32 plans over 16 control steps",
      ("driver/mpc_floor/mpc",)),
     ("impedance", "DDPG, expo 0.8, goal preview to 16 steps, member 0", ("driver/mpc_floor/ddpg/policy",)),
-    ("impedance", "sampling MPC around that DDPG policy (the same planner)", ("driver/mpc_floor/ddpg/mpc",)),
 )
 # Gradient fine-tuning (`exojax finetune`, docs/results/finetune/) of the preview-16 members (summary only).
 FINETUNE_ROWS = (

@@ -26,6 +26,11 @@ import jax.numpy as jnp
 from exojax.config import ConfigError
 
 MPC_KEY = 0x6D7063  # folded into the episode's key: the plans' draws, apart from the env's own
+# Episodes per compiled call: the planner multiplies the batch by `samples`. On the 2-core CPU a
+# 112-episode batch of the default planner (3,584 envs stepped at once) stalled after its compile
+# (every thread idle in a futex wait, on 1 or 2 XLA devices, with or without multithreaded Eigen);
+# 40-episode batches ran. `exojax.eval.run.evaluate` caps its batch at this for `mpc`.
+BATCH_EPISODES = 40
 
 
 @dataclass(frozen=True)

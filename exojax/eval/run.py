@@ -365,9 +365,10 @@ def evaluate(env_config, out_dir: str | Path, *, stages=(1, 2), controller: str 
             rows = assignment(pats, override if override is not None and stage == 2 else held_out)
         plans.append((stage, pats, prot, rows))
     if controller == "mpc":
-        from exojax.eval.mpc import Settings
+        from exojax.eval.mpc import BATCH_EPISODES, Settings
 
         mpc_settings = Settings() if mpc_settings is None else mpc_settings
+        batch_size = min(batch_size, BATCH_EPISODES)
         header = {**(header or {}), "mpc": ", ".join(f"{k} {v}" for k, v in mpc_settings.as_dict().items())}
     elif mpc_settings is not None:
         raise ConfigError(f"mpc settings given for controller {controller!r}: they apply to controller 'mpc' only")
