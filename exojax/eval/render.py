@@ -5,7 +5,7 @@
 
 The episode is one of `exojax evaluate`'s, built the same way: RUN/config.toml's env, the
 stage's patterns (Stage 2: the unseen set at its assigned stride times), the controller
-(`controllers.env_config_for` + `make`, RUN/policy/ for `policy`) and the MJX rollout
+(`controllers.env_config_for` + `make`, RUN/policy/ for `policy` and `mpc`) and the MJX rollout
 (`rollout.run_specs`, which here also keeps the model's qpos). With a scale of the config's
 `eval.scales` it is the protocol's repetition 0 of that pattern and scale: same user, same
 reset noise, the same numbers as that row of `stage<n>_episodes.csv`; another scale runs a
@@ -160,7 +160,7 @@ def tracked_cycle(run_dir: str | Path, *, stage: int = 1, pattern: str | None = 
         raise ConfigError(f"--controller {controller!r}: must be one of {', '.join(C.NAMES)}")
     cfg = _load_run_config(run_dir)
     policy_dir = run_dir / "policy"
-    if controller == "policy" and not (policy_dir / "manifest.json").is_file():
+    if controller in ("policy", "mpc") and not (policy_dir / "manifest.json").is_file():
         raise FileNotFoundError(f"{policy_dir}/manifest.json does not exist: export the run first (exojax export)")
     desired = gait.load_set(cfg.env.desired_set)
     baseline = gait.load_set(cfg.env.baseline_set)
@@ -181,7 +181,7 @@ def tracked_cycle(run_dir: str | Path, *, stage: int = 1, pattern: str | None = 
     env_config = C.env_config_for(controller, cfg.env)
     model = build_model(env_config.model)
     env, ctrl = stage_env(env_config, model, pats, baseline, controller,
-                          policy_dir=policy_dir if controller == "policy" else None)
+                          policy_dir=policy_dir if controller in ("policy", "mpc") else None)
     one = lambda x: np.asarray(x)[[i]]  # noqa: E731
     import jax
 
@@ -449,8 +449,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--pattern", default=None, help="pattern name of that stage (default: its first)")
     parser.add_argument("--scale", type=float, default=1.0, help="desired scale factor (default 1)")
     # The names of exojax.eval.controllers.NAMES, written out: importing it pulls in jax, and --help stays fast.
-    parser.add_argument("--controller", choices=("policy", "pd", "computed-torque", "oracle", "zero"),
-                        default="policy", help="controller (default: policy)")
+    parser.add_argument("--controller", choices=("policy", "pd", "computed-torque", "oracle", "mpc", "zero"),
+                        default="policy", help="controller (default: policy; mpc: sampling MPC around RUN's policy)")
     parser.add_argument("--renderer", choices=RENDERERS, default="auto",
                         help="mujoco (OpenGL: EGL or OSMesa), stick (matplotlib), auto = mujoco where it works")
     parser.add_argument("--frames", type=int, default=8, help="frames of a .png strip (default 8)")
