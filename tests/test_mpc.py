@@ -6,6 +6,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from eval_helpers import write_pd_policy
 
 from exojax import gait
 from exojax.config import ConfigError
@@ -59,6 +60,18 @@ def test_one_sample_is_the_driver_alone(driver_episode):
     want = run_specs(env, C.make("pd", env), specs, seed=1, length=4)
     for k, v in want.metrics.items():
         np.testing.assert_array_equal(got.metrics[k], v, err_msg=k)
+
+
+def test_one_sample_around_a_policy_is_the_policy(driver_episode, tmp_path):
+    """Around an exported policy the nominal is that policy at every planned step: one sample, the policy alone."""
+    env, specs = driver_episode
+    folder = write_pd_policy(tmp_path / "policy", env.observation_layout)
+    plan = C.make("mpc", env, policy_dir=folder, mpc_settings=mpc.Settings(horizon=2, samples=1, knots=1, sigma=0.5))
+    got = run_specs(env, plan, specs, seed=1, length=4)
+    want = run_specs(env, C.policy(env, folder), specs, seed=1, length=4)
+    for k, v in want.metrics.items():
+        np.testing.assert_array_equal(got.metrics[k], v, err_msg=k)
+    assert np.abs(want.exo_torque).max() > 0
 
 
 def test_the_plan_with_the_highest_return_is_applied(driver_episode):
