@@ -29,6 +29,9 @@ def test_bad_settings_name_the_field():
         with pytest.raises(ConfigError, match=f"mpc {field}"):
             mpc.Settings(**kwargs)
     assert _mpc_settings("8,16,2,0.25", "mpc") == mpc.Settings(8, 16, 2, 0.25)
+    # Episodes per compiled call: 1,280 envs at most, whatever the sample count.
+    assert mpc.Settings().batch_episodes == 40 and mpc.Settings(samples=64).batch_episodes == 20
+    assert mpc.Settings(samples=5000).batch_episodes == 1
     assert _mpc_settings(None, "pd") is None
     with pytest.raises(ConfigError, match="--controller mpc only"):
         _mpc_settings("8,16,2,0.25", "pd")

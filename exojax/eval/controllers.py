@@ -44,6 +44,8 @@ from exojax.sim import driver, env_config
 from exojax.sim.observation import feature_indices
 
 NAMES = ("zero", "pd", "computed-torque", "oracle", "policy", "mpc")
+# The controllers that read a run's exported policy (RUN/policy/): the policy itself, and MPC around it.
+WITH_POLICY = ("policy", "mpc")
 
 # PD gains per joint (hip, knee, ankle), from the grid search in `exojax.eval.tune`.
 PD_KP, PD_KD = env_config.PD_KP, env_config.PD_KD

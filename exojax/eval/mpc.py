@@ -26,11 +26,11 @@ import jax.numpy as jnp
 from exojax.config import ConfigError
 
 MPC_KEY = 0x6D7063  # folded into the episode's key: the plans' draws, apart from the env's own
-# Episodes per compiled call: the planner multiplies the batch by `samples`. On the 2-core CPU a
-# 112-episode batch of the default planner (3,584 envs stepped at once) stalled after its compile
-# (every thread idle in a futex wait, on 1 or 2 XLA devices, with or without multithreaded Eigen);
-# 40-episode batches ran. `exojax.eval.run.evaluate` caps its batch at this for `mpc`.
-BATCH_EPISODES = 40
+# Envs stepped at once per compiled call (episodes x samples). On the 2-core CPU a 112-episode batch
+# of the default planner (3,584 envs) stalled after its compile (every thread idle in a futex wait,
+# on 1 or 2 XLA devices, with or without multithreaded Eigen); 40-episode batches (1,280 envs) ran.
+# `exojax.eval.run.evaluate` caps its batch at `Settings.batch_episodes` for `mpc`.
+BATCH_ENVS = 1280
 
 
 @dataclass(frozen=True)
@@ -51,6 +51,11 @@ class Settings:
             raise ConfigError(f"mpc knots = {self.knots}: must be >= 1 and divide the horizon ({self.horizon})")
         if not self.sigma >= 0.0:
             raise ConfigError(f"mpc sigma = {self.sigma}: must be >= 0")
+
+    @property
+    def batch_episodes(self) -> int:
+        """Episodes per compiled call: `BATCH_ENVS` envs at most (40 for the default 32 samples)."""
+        return max(1, BATCH_ENVS // self.samples)
 
     def as_dict(self) -> dict[str, Any]:
         """The settings as plain values (for settings.json and tables)."""

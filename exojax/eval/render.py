@@ -160,7 +160,7 @@ def tracked_cycle(run_dir: str | Path, *, stage: int = 1, pattern: str | None = 
         raise ConfigError(f"--controller {controller!r}: must be one of {', '.join(C.NAMES)}")
     cfg = _load_run_config(run_dir)
     policy_dir = run_dir / "policy"
-    if controller in ("policy", "mpc") and not (policy_dir / "manifest.json").is_file():
+    if controller in C.WITH_POLICY and not (policy_dir / "manifest.json").is_file():
         raise FileNotFoundError(f"{policy_dir}/manifest.json does not exist: export the run first (exojax export)")
     desired = gait.load_set(cfg.env.desired_set)
     baseline = gait.load_set(cfg.env.baseline_set)
@@ -181,7 +181,7 @@ def tracked_cycle(run_dir: str | Path, *, stage: int = 1, pattern: str | None = 
     env_config = C.env_config_for(controller, cfg.env)
     model = build_model(env_config.model)
     env, ctrl = stage_env(env_config, model, pats, baseline, controller,
-                          policy_dir=policy_dir if controller in ("policy", "mpc") else None)
+                          policy_dir=policy_dir if controller in C.WITH_POLICY else None)
     one = lambda x: np.asarray(x)[[i]]  # noqa: E731
     import jax
 

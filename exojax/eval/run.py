@@ -365,10 +365,10 @@ def evaluate(env_config, out_dir: str | Path, *, stages=(1, 2), controller: str 
             rows = assignment(pats, override if override is not None and stage == 2 else held_out)
         plans.append((stage, pats, prot, rows))
     if controller == "mpc":
-        from exojax.eval.mpc import BATCH_EPISODES, Settings
+        from exojax.eval.mpc import Settings
 
         mpc_settings = Settings() if mpc_settings is None else mpc_settings
-        batch_size = min(batch_size, BATCH_EPISODES)
+        batch_size = min(batch_size, mpc_settings.batch_episodes)
         header = {**(header or {}), "mpc": ", ".join(f"{k} {v}" for k, v in mpc_settings.as_dict().items())}
     elif mpc_settings is not None:
         raise ConfigError(f"mpc settings given for controller {controller!r}: they apply to controller 'mpc' only")
@@ -466,16 +466,18 @@ def evaluate_run(run_dir: str | Path, *, stages=(1, 2), controller: str = "polic
     and validation sets come from DIR/config.toml; the policy from DIR/policy/. `out` replaces DIR/eval as the parent
     folder; timing and force as in `evaluate`.
     """
+    from exojax.eval import controllers as C
+
     run_dir = Path(run_dir)
     cfg = _load_run_config(run_dir)
     policy_dir = run_dir / "policy"
-    if controller in ("policy", "mpc") and not (policy_dir / "manifest.json").is_file():
+    if controller in C.WITH_POLICY and not (policy_dir / "manifest.json").is_file():
         raise FileNotFoundError(f"{policy_dir}/manifest.json does not exist: export the run first (exojax export)")
     folder = (run_dir / "eval" if out is None else Path(out)) / output_name(controller, engine, patterns)
     return evaluate(cfg.env, folder, stages=stages, controller=controller, engine=engine, patterns=patterns,
                     seed=cfg.eval.seed if seed is None else seed, scales=cfg.eval.scales,
                     repetitions=cfg.eval.repetitions if repetitions is None else repetitions,
                     unseen_set=cfg.eval.unseen_set, validation_set=cfg.eval.validation_set,
-                    policy_dir=policy_dir if controller in ("policy", "mpc") else None,
+                    policy_dir=policy_dir if controller in C.WITH_POLICY else None,
                     metrics_csv=run_dir / "metrics.csv", header={"run": str(run_dir)}, timing=timing, force=force,
                     mpc_settings=mpc_settings)
