@@ -76,7 +76,7 @@ class Policy:
         self.action_names = list(manifest["action"]["names"])
         self.action_unit = manifest["action"].get("unit", "")
         # The impedance driver's action curve (absent: linear; see exojax.sim.driver.expo).
-        self.action_expo = float(manifest.get("drive", {}).get("action_expo", 0.0))
+        self.action_expo = _expo(manifest.get("drive", {}).get("action_expo", 0.0), self.action_size)
         self.observation_layout = manifest.get("observation_layout")  # None in manifests without one
         self.prior = manifest.get("prior")  # None, or the manifest's PD prior (a residual policy)
         if self.prior is not None:
@@ -115,10 +115,21 @@ def layer_norm(x: Any, scale: Any, bias: Any, epsilon: float, xp: Any = np) -> A
     return scale * (x - mean) / xp.sqrt(var + epsilon) + bias
 
 
-def action_curve(a: Any, e: float) -> Any:
-    """The impedance driver's action curve (1 - e) a + e a^3 on [-1, 1] (`env.driver.action_expo`;
-    numpy or jnp arrays alike)."""
-    return a if e == 0.0 else (1.0 - e) * a + e * a**3
+def action_curve(a: Any, e: float | np.ndarray) -> Any:
+    """The impedance driver's action curve (1 - e) a + e a^3 on [-1, 1] (`env.driver.action_expo`:
+    one e, or one per action; numpy or jnp arrays alike)."""
+    if np.ndim(e) == 0 and e == 0.0:
+        return a
+    return (1.0 - e) * a + e * a**3
+
+
+def _expo(value: Any, action_size: int) -> float | np.ndarray:
+    """A manifest's drive.action_expo: one number, or one per action (a list of action_size)."""
+    if isinstance(value, list):
+        if len(value) != action_size:
+            raise ValueError(f"manifest drive.action_expo has {len(value)} entries, the policy {action_size} actions")
+        return np.asarray(value, np.float64)
+    return float(value)
 
 
 def _layout_names(pol: Policy) -> list[str] | None:
@@ -179,7 +190,7 @@ class Ensemble:
         self.obs_size, self.action_size = members[self.widest].obs_size, first.action_size
         self.action_scale, self.action_names = first.action_scale, first.action_names
         self.action_unit = first.action_unit
-        if any(m.action_expo != first.action_expo for m in members):
+        if any(not np.array_equal(m.action_expo, first.action_expo) for m in members):
             raise ValueError("ensemble members drive with different action curves (manifest drive.action_expo)")
         self.action_expo = first.action_expo
 

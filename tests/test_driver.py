@@ -14,7 +14,7 @@ from exojax.eval import controllers as C
 from exojax.eval import native_rollout as N
 from exojax.eval import protocol as P
 from exojax.eval.rollout import run_specs, specs_of
-from exojax.experiment import action_names, action_scales
+from exojax.experiment import action_expos, action_names, action_scales
 from exojax.sim import driver
 from exojax.sim.env import ExoGaitEnv
 from exojax.sim.env_config import DriverConfig, EnvConfig, UserConfig
@@ -82,6 +82,17 @@ def test_split_action_maps_to_offsets_and_torques_by_hand():
     np.testing.assert_allclose(off, np.deg2rad(2.0) * np.array([0.25 * 0.5 + 0.75 * 0.125, -1.0, 0.025 + 0.00075]))
     with pytest.raises(ValueError, match="driver.action_expo"):
         DriverConfig(action_expo=1.0)
+    with pytest.raises(ValueError, match="driver.action_expo"):
+        DriverConfig(action_expo=(0.5, 0.5))
+    # One curve per joint, tiled over the offsets and the torques of both legs.
+    mixed = dataclasses.replace(_cfg(action="offset+torque", offset_range_deg=2.0, torque_range=10.0,
+                                     action_expo=(0.0, 0.5, 0.9)), actuated="both")
+    x = np.full(12, 0.5)
+    off, ff = driver.split_action(x, mixed, np)
+    bend = np.array([0.5, 0.25 + 0.0625, 0.05 + 0.1125] * 2)
+    np.testing.assert_allclose(off, np.deg2rad(2.0) * bend)
+    np.testing.assert_allclose(ff, 10.0 * bend)
+    assert action_expos(mixed) == [0.0, 0.5, 0.9] * 4
     two = dataclasses.replace(per, actuated="both")
     off, _ = driver.split_action(a, two, np)
     np.testing.assert_allclose(off, np.deg2rad([0.5, -2.0, 0.0, 0.25, -1.0, 0.0]))

@@ -16,7 +16,7 @@ TINY = REPO / "experiments" / "tiny.toml"
 # Soft gains: tiny runs 5 ms physics steps, where the 1 ms driver gains would not be stable.
 IMPEDANCE = ["--set", "env.drive=impedance", "--set", "env.driver.action=offset+torque",
              "--set", "env.driver.kp=[2000, 2000, 1000]", "--set", "env.driver.kd=[20, 20, 10]",
-             "--set", "env.driver.offset_range_deg=[0.5, 0.5, 0.2]", "--set", "env.driver.action_expo=0.5"]
+             "--set", "env.driver.offset_range_deg=[0.5, 0.5, 0.2]", "--set", "env.driver.action_expo=[0.5, 0.5, 0.9]"]
 
 
 @pytest.fixture(scope="module")
@@ -52,7 +52,7 @@ def test_manifest_describes_the_driver_and_the_loader_reproduces_jax(runs):
     assert names[:3] == ["exo_hip_r.offset", "exo_knee_r.offset", "exo_ankle_r.offset"]
     assert names[3:] == ["exo_hip_r.torque", "exo_knee_r.torque", "exo_ankle_r.torque"]
     np.testing.assert_allclose(manifest["action"]["scale"], list(np.deg2rad([0.5, 0.5, 0.2])) + [50.0] * 3)
-    assert drive["action_expo"] == 0.5
+    assert drive["action_expo"] == [0.5, 0.5, 0.9] * 2  # per action: the offsets, then the torques
     pol = np_policy.load(a / "policy")
     assert pol.action_size == 6
     obs = np.random.default_rng(0).normal(0.0, 1.0, (16, pol.obs_size))
@@ -60,5 +60,6 @@ def test_manifest_describes_the_driver_and_the_loader_reproduces_jax(runs):
     a_jx = np.asarray(jax.vmap(lambda o: C.actor_forward(params, o))(jnp.asarray(obs, jnp.float32)))
     np.testing.assert_allclose(pol(obs), a_jx, atol=2e-5)
     act = pol(obs)
-    np.testing.assert_allclose(pol.torque(obs), (0.5 * act + 0.5 * act**3) * np.asarray(manifest["action"]["scale"]),
+    e = np.array([0.5, 0.5, 0.9] * 2)
+    np.testing.assert_allclose(pol.torque(obs), ((1 - e) * act + e * act**3) * np.asarray(manifest["action"]["scale"]),
                                rtol=1e-12)

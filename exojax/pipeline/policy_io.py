@@ -17,7 +17,13 @@ import numpy as np
 
 from exojax import policy_write
 from exojax.config import ConfigError, to_dict
-from exojax.experiment import ExperimentConfig, action_names, action_scales
+from exojax.experiment import ExperimentConfig, action_expos, action_names, action_scales
+
+
+def _manifest_expo(env_cfg: Any) -> float | list[float]:
+    """drive.action_expo: one number when every joint shares it, else one per action."""
+    expo = action_expos(env_cfg)
+    return expo[0] if len(set(expo)) == 1 else expo
 
 
 def manifest_extra(cfg: ExperimentConfig, env: Any, *, step: int, env_steps: int,
@@ -37,7 +43,7 @@ def manifest_extra(cfg: ExperimentConfig, env: Any, *, step: int, env_steps: int
             "law": "tau = clip(kp (q_goal(t) + offset - q) + kd (v_goal(t) - v) + tau_ff, +-torque_limit_nm), "
                    "every physics step; q_goal, v_goal: the scaled desired trajectory at the step's end; "
                    "offset, tau_ff = action scale * ((1 - action_expo) a + action_expo a^3)",
-            "action": e.driver.action, "action_expo": float(e.driver.action_expo),
+            "action": e.driver.action, "action_expo": _manifest_expo(e),
             "kp": list(np.tile(e.driver.kp, len(e.actuated_sides))),
             "kd": list(np.tile(e.driver.kd, len(e.actuated_sides))), "physics_dt_s": float(e.model.physics_dt),
         }

@@ -176,10 +176,11 @@ class DriverConfig:
     q_goal, v_goal the scaled desired pattern at the end of the physics step. The action of a
     joint maps [-1, 1] to +-offset_range_deg and / or +-torque_range (`action`), one value for
     every joint or one per joint (hip, knee, ankle; 0 leaves that joint to the driver alone); with
-    "offset+torque" the action vector is all offsets, then all torques. `action_expo` e bends the
-    map as a radio-control "expo" does, a -> (1 - e) a + e a^3: full range at +-1, a slope of
-    1 - e near 0, so the same actor error moves the setpoint e.g. 5x less where the driver alone
-    already tracks (e = 0.8), while the policy keeps its authority where the motor saturates. `damping = "explicit"`
+    "offset+torque" the action vector is all offsets, then all torques. `action_expo` e (one value,
+    or one per joint) bends the map as a radio-control "expo" does, a -> (1 - e) a + e a^3: full
+    range at +-1, a slope of 1 - e near 0, so the same actor error moves the setpoint e.g. 5x less
+    where the driver alone already tracks (e = 0.8), while the policy keeps its authority where
+    the motor saturates. `damping = "explicit"`
     evaluates the whole law at the start of each physics step, so the torque limit holds
     exactly. "implicit" moves the -kd v term into the exo actuator's velocity bias, which the
     implicitfast integrator treats implicitly (stable at any kd), but MJX keeps that implicit
@@ -190,7 +191,7 @@ class DriverConfig:
     action: Literal["offset", "torque", "offset+torque"] = "offset"
     offset_range_deg: float | tuple[float, float, float] = 0.5
     torque_range: float | tuple[float, float, float] = 50.0  # N m
-    action_expo: float = 0.0  # 0: linear
+    action_expo: float | tuple[float, float, float] = 0.0  # 0: linear
     kp: tuple[float, float, float] = DRIVER_KP
     kd: tuple[float, float, float] = DRIVER_KD
     damping: Literal["implicit", "explicit"] = "explicit"
@@ -220,15 +221,17 @@ class DriverConfig:
             if len(r) != 3 or any(not 0.0 <= x <= top or math.isnan(x) for x in r) or max(r) <= 0.0:
                 raise ValueError(f"driver.{name} = {value!r}: give one value or 3 (hip, knee, ankle) in "
                                  f"[0, {top:g}] {unit}, at least one above 0")
-        if not 0.0 <= self.action_expo < 1.0:
-            raise ValueError(f"driver.action_expo = {self.action_expo}: must lie in [0, 1)")
+        e = self.joint_range("action_expo")
+        if len(e) != 3 or any(not 0.0 <= x < 1.0 for x in e):
+            raise ValueError(f"driver.action_expo = {self.action_expo!r}: give one value or 3 (hip, knee, ankle) "
+                             "in [0, 1)")
         for name in ("kp", "kd"):
             g = getattr(self, name)
             if len(g) != 3 or any(not (x >= 0.0 and math.isfinite(x)) for x in g):
                 raise ValueError(f"driver.{name} = {list(g)}: give 3 finite gains >= 0 (hip, knee, ankle)")
 
     def joint_range(self, name: str) -> tuple[float, ...]:
-        """`offset_range_deg` or `torque_range` per joint (hip, knee, ankle)."""
+        """`offset_range_deg`, `torque_range` or `action_expo` per joint (hip, knee, ankle)."""
         value = getattr(self, name)
         return tuple(float(x) for x in value) if isinstance(value, tuple) else (float(value),) * 3
 
