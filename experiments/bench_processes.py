@@ -1,6 +1,6 @@
 """Members per hour: a sweep in one process, the same sweep in two processes, and single runs one after another.
 
-Every case trains the default experiment (`experiments/default.toml`) for a shortened
+Every case trains the torque-drive experiment (`experiments/torque.toml`) for a shortened
 num_env_steps with the replay buffer left out of the checkpoints, through the command line
 users run (`exojax sweep ... --no-eval`, `exojax train`), with the compile cache off so each
 command compiles what it runs. One case at a time, nothing else on the machine. The raw
@@ -31,9 +31,9 @@ REPO = Path(__file__).resolve().parents[1]
 OUT = REPO / "docs" / "results" / "processes"
 DOC = REPO / "docs" / "benchmarks.md"
 BEGIN, END = "<!-- processes:begin (experiments/bench_processes.py) -->", "<!-- processes:end -->"
-STEPS = 32_000  # env steps per member: 5 chunks of the default 100 iterations x 64 envs
+STEPS = 32_000  # env steps per member: 5 chunks of 100 iterations x 64 envs
 ROUNDS = 2  # every case once per round, the rounds one after another: the spread says how steady the machine was
-FULL = 1_000_000  # the default experiment's env steps per member
+FULL = 1_000_000  # the torque-drive experiment's env steps per member
 SETS = ["--set", f"train.num_env_steps={STEPS}", "--set", "train.save_buffer=false", "--progress", "none"]
 CLI = [sys.executable, "-c", "import sys; from exojax.cli import main; sys.exit(main())"]
 # (case, command, seeds, processes): each process gets 2 / processes XLA devices (one per core)
@@ -88,7 +88,7 @@ def measure() -> None:
     """Run every case once per round; write runs.csv, measure.log and each folder's run.json."""
     rows = []
     work = Path(tempfile.mkdtemp(prefix="bench-processes-"))
-    config = os.path.relpath(REPO / "experiments" / "default.toml")  # run.json keeps argv: no machine path
+    config = os.path.relpath(REPO / "experiments" / "torque.toml")  # run.json keeps argv: no machine path
     for rnd in range(1, ROUNDS + 1):
         for case, command, seeds, processes in CASES:
             name = f"{case}_{processes}proc"

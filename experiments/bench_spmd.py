@@ -33,7 +33,7 @@ OUT = REPO / "docs" / "results" / "processes" / "spmd_vs_pmap.csv"
 
 def main(iterations: int = 50, repeats: int = 4) -> None:
     """Time both programs in turns; write and print one row per program."""
-    cfg = load_experiment(REPO / "experiments" / "default.toml")
+    cfg = load_experiment(REPO / "experiments" / "torque.toml")
     agent = cfg.agent.replace(warmup_steps=0)  # updates from the first iteration: the full iteration's cost
     env = prepare_env(make_env(cfg.env))
     lay = make_layout(agent)

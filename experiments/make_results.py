@@ -26,10 +26,11 @@ BEGIN, END = "<!-- results:begin -->", "<!-- results:end -->"
 
 # (label, folder under docs/results) in table order
 ENTRIES = (
-    ("DDPG, torque drive (`default.toml` with `env.drive = \"torque\"`), seed 0", "default"),
-    ("DDPG, torque drive, seeds 0-2 as one ensemble (`exojax ensemble`, mean action)", "default_ensemble3"),
+    ("DDPG, `default.toml` (the physics-rate driver, ankle offsets +-10 deg), seed 0", "default"),
+    ("DDPG, torque drive (`torque.toml`), seed 0", "torque"),
+    ("DDPG, torque drive, seeds 0-2 as one ensemble (`exojax ensemble`, mean action)", "torque_ensemble3"),
     ("DDPG, torque drive, seeds 3-5 as one ensemble (replicate: `exojax sweep --seeds 3-5 --ensemble`)",
-     "default_seeds345_ensemble"),
+     "torque_seeds345_ensemble"),
     ("DDPG, torque drive, 3 + 3 with-phase seeds as one ensemble", "mixed_ensemble6"),
     ("DDPG, torque drive with the gait phase (`env.obs.phase = true`), seed 0",
      "with_phase"),
@@ -39,7 +40,7 @@ ENTRIES = (
     ("PD (gains searched on training patterns), torque drive", "baselines/pd"),
     ("zero (the user alone)", "baselines/zero"),
 )
-# Single changes to the torque-drive default with the gait phase, one seed each.
+# Single changes to the torque-drive recipe with the gait phase, one seed each.
 ABLATIONS = (
     ("with-phase default, online actor exported (the run before `export_actor`)", "ablations/online_actor"),
     ("+ augment: blend, p 0.5 (online actor)", "ablations/augment_blend"),
@@ -58,8 +59,8 @@ ABLATIONS = (
      "ablations/foot_force"),
     ("+ per-episode error of the observed phase, uniform +-0.08 cycles (`env.obs.phase_noise`)",
      "ablations/phase_noise08"),
-    ("no gait phase in the observation (`env.obs.phase = false`; the goal preview stays): the torque-drive default",
-     "default"),
+    ("no gait phase in the observation (`env.obs.phase = false`; the goal preview stays): `torque.toml`",
+     "torque"),
 )
 # The paper's numbers (its text; the tables did not survive): Stage 1 / Stage 2 overall.
 PAPER = {1: {"hip": None, "knee": 0.47, "ankle": 0.23}, 2: {"hip": None, "knee": 0.53, "ankle": 0.37}}
@@ -118,15 +119,15 @@ def ablation_table() -> list[str]:
 
 # Seed tables: (intro, seed-0 run, sweep of the other seeds), folders under docs/results.
 SEED_TABLES = (
-    ("The torque-drive default over seeds (mean MAE per seed, deg; seeds 1-2 and 3-5 each trained as one vmapped "
-     "`exojax sweep`, `docs/results/default_seeds/`, `docs/results/default_seeds345/`):", "default",
-     ("default_seeds", "default_seeds345")),
+    ("The torque-drive recipe (`torque.toml`) over seeds (mean MAE per seed, deg; seeds 1-2 and 3-5 each trained "
+     "as one vmapped `exojax sweep`, `docs/results/torque_seeds/`, `docs/results/torque_seeds345/`):", "torque",
+     ("torque_seeds", "torque_seeds345")),
     ("With the gait phase (`env.obs.phase = true`) over seeds "
      "(`docs/results/with_phase_seeds/`):", "with_phase", ("with_phase_seeds",)),
 )
 
 
-def seed_table(base: str = "default", sweeps: tuple[str, ...] = ("default_seeds",)) -> list[str]:
+def seed_table(base: str = "torque", sweeps: tuple[str, ...] = ("torque_seeds",)) -> list[str]:
     """A seed-0 run and the published seed sweeps' members: per seed, then mean ± SD across seeds."""
     import statistics
     import tomllib
@@ -164,14 +165,15 @@ DRIVE_ROWS = (
     ("-", "zero (the user alone)", ("baselines/zero",)),
     ("torque", "PD, 100 Hz held torque", ("baselines/pd",)),
     ("torque", "computed torque, 100 Hz held torque", ("baselines/computed-torque",)),
-    ("torque", "DDPG (`default.toml` with `env.drive = \"torque\"`, 1 M env steps), seeds 0-2",
-     ("default", "default_seeds/members/*")),
+    ("torque", "DDPG (`torque.toml`, 1 M env steps), seeds 0-2", ("torque", "torque_seeds/members/*")),
     ("impedance", "PD driver, zero action (`pd`)", ("driver/pd",)),
     ("impedance", "computed torque at physics rate", ("driver/computed-torque",)),
     ("impedance", "oracle: computed torque that knows the user's torque", ("driver/oracle",)),
     ("impedance", "DDPG, setpoint offsets +-0.5 deg (300 k env steps), seeds 0-2", ("driver/ddpg/members/*",)),
     ("impedance", "DDPG, setpoint offsets +-0.5 deg through the expo curve e = 0.8 (300 k env steps), seeds 0-2",
      ("driver/ddpg_expo08/members/*",)),
+    ("impedance", "DDPG, `default.toml`: goal preview to 16 steps, ankle offsets +-10 deg (expo 0.99), "
+     "300 k env steps, seeds 0-2", ("learner/preview16_ankle10/members/*",)),
 )
 # What the policy commands on the driver (`env.driver.offset_range_deg`, `action_expo`; summary only).
 DRIVER_ACTION_ROWS = (
@@ -212,11 +214,14 @@ LEARNER_ROWS = (
     ("impedance", "+ goal preview to 16 steps, the reward's ankle weight 10 x the hip's and knee's "
      "(`env.joint_weights = [0.1, 0.1, 1]`)",
      ("learner/expo08_preview16_w_ankle10/members/*",)),
+    ("impedance", "+ goal preview to 16 steps, the ankle's offsets +-10 deg through expo 0.99 "
+     "(`env.driver.offset_range_deg = [0.5, 0.5, 10]`, `action_expo = [0.8, 0.8, 0.99]`): `default.toml`",
+     ("learner/preview16_ankle10/members/*",)),
 )
 # The driver's best option on the torque drive, in a run short enough for 15 minutes whole (summary only).
 TORQUE_ROWS = (
-    ("torque", "DDPG, `default.toml` (goal preview 1, 2, 4; 1 M env steps)", ("default", "default_seeds/members/*")),
-    ("torque", "DDPG, `default.toml`, 400 k env steps", ("learner/torque_default_400k/members/*",)),
+    ("torque", "DDPG, `torque.toml` (goal preview 1, 2, 4; 1 M env steps)", ("torque", "torque_seeds/members/*")),
+    ("torque", "DDPG, `torque.toml`, 400 k env steps", ("learner/torque_default_400k/members/*",)),
     ("torque", "DDPG, goal preview 1, 2, 4, 8, 16 (`env.obs.preview_steps`), 400 k env steps",
      ("learner/torque_preview16_400k/members/*",)),
 )
@@ -227,6 +232,9 @@ MPC_ROWS = (
     ("impedance", "sampling MPC around the driver: knows the model and the user, 32 plans over 16 control steps",
      ("driver/mpc_floor/mpc",)),
     ("impedance", "DDPG, expo 0.8, goal preview to 16 steps, member 0", ("driver/mpc_floor/ddpg/policy",)),
+    ("impedance", "sampling MPC around the driver, the ankle's offsets +-10 deg "
+     "(`default.toml`'s range; expo 0.8 at every joint)",
+     ("driver/mpc_floor/mpc_ankle10/mpc",)),
 )
 # Gradient fine-tuning (`exojax finetune`, docs/results/finetune/) of the preview-16 members (summary only).
 FINETUNE_ROWS = (

@@ -2,7 +2,7 @@
 
 The per-pattern figures in docs/results/README.md come from here:
 
-    python experiments/per_pattern.py docs/results/default docs/results/baselines/pd [--stage 2] [--by-scale]
+    python experiments/per_pattern.py docs/results/torque docs/results/baselines/pd [--stage 2] [--by-scale]
 """
 
 from __future__ import annotations

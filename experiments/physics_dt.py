@@ -23,9 +23,9 @@ CONTROLLERS = ("zero", "pd")
 
 
 def diagnostic_args(doc: str, out: str, repetitions: int) -> argparse.Namespace:
-    """--config (default experiments/default.toml), --out CSV and --repetitions of a driver diagnostic script."""
+    """--config (default experiments/torque.toml), --out CSV and --repetitions of a driver diagnostic script."""
     p = argparse.ArgumentParser(description=doc.splitlines()[0])
-    p.add_argument("--config", type=Path, default=Path(__file__).parent / "default.toml")
+    p.add_argument("--config", type=Path, default=Path(__file__).parent / "torque.toml")
     p.add_argument("--out", type=Path, default=Path(out))
     p.add_argument("--repetitions", type=int, default=repetitions)
     return p.parse_args()

@@ -6,7 +6,7 @@ checkpoints: the repository keeps numbers, not weights, for sweep members, unles
 --policies copies each member's exported `policy/` too). Refuses to replace an existing
 folder unless --force is given.
 
-    python experiments/publish_sweep.py runs/default_seeds default_seeds [--policies] [--force]
+    python experiments/publish_sweep.py runs/torque_seeds torque_seeds [--policies] [--force]
 """
 
 from __future__ import annotations

@@ -3,9 +3,9 @@
 Reads the committed grids (`robust_overall.csv`) of the policies trained without and with
 `[env.randomize]`, one folder per seed, and their Stage 1 / validation / Stage 2 tables:
 
-    docs/results/robust/nominal/seed<k>/      experiments/default.toml, seeds 0-2
+    docs/results/robust/nominal/seed<k>/      experiments/torque.toml, seeds 0-2
     docs/results/robust/randomized/seed<k>/   experiments/randomized.toml, seeds 0-2
-    docs/results/default/ + docs/results/default_seeds/members/*/   their stage tables (nominal)
+    docs/results/torque/ + docs/results/torque_seeds/members/*/   their stage tables (nominal)
     docs/results/randomized/members/*/                              (randomised)
 
 For each condition kind the degradation of a seed is the mean, over the kind's off-nominal
@@ -31,7 +31,7 @@ RESULTS = ROOT / "docs" / "results"
 OUT = RESULTS / "robust" / "comparison.md"
 POLICIES = ("nominal", "randomized")
 STAGE_FOLDERS = {
-    "nominal": ("default", "default_seeds/members/*"),
+    "nominal": ("default", "torque_seeds/members/*"),
     "randomized": ("randomized/members/*",),
 }
 STAGES = (("1", "Stage 1"), ("val", "validation"), ("2", "Stage 2"))
@@ -113,7 +113,7 @@ def build() -> str:
     n = {p: len(grids[p]) for p in POLICIES}
     lines = ["# Nominal and randomised training on the robustness grid", "",
              f"Made by `python experiments/robust_table.py` from `robust/nominal/seed*` ({n['nominal']} seeds, "
-             f"`experiments/default.toml`) and `robust/randomized/seed*` ({n['randomized']} seeds, "
+             f"`experiments/torque.toml`) and `robust/randomized/seed*` ({n['randomized']} seeds, "
              "`experiments/randomized.toml`). MAE in degrees, mean ± SD over seeds of each seed's mean over the "
              "grid's 15 episodes per level.", "",
              "## The nominal protocols", ""]

@@ -27,7 +27,7 @@ def _write(tmp_path: Path, text: str, name: str = "exp.toml") -> Path:
 
 
 def test_shipped_experiments_load_and_round_trip(tmp_path: Path):
-    assert {p.stem for p in EXPERIMENTS} >= {"paper", "default", "quick", "tiny"}
+    assert {p.stem for p in EXPERIMENTS} >= {"paper", "default", "torque", "quick", "tiny"}
     for path in EXPERIMENTS:
         cfg = load_experiment(path)
         out = save_resolved(cfg.replace(exojax_version="9.9.9"), tmp_path / f"{path.stem}.toml")
@@ -36,6 +36,14 @@ def test_shipped_experiments_load_and_round_trip(tmp_path: Path):
         assert to_dict(again) == to_dict(cfg.replace(exojax_version="9.9.9"))
         # writing the reloaded config gives the same text: nothing drifts on a second pass
         assert save_resolved(again, tmp_path / "b.toml").read_text() == out.read_text()
+
+
+def test_default_is_the_driver_and_torque_the_same_learner_on_the_torque_drive():
+    default, torque = (load_experiment(REPO / "experiments" / f"{n}.toml") for n in ("default", "torque"))
+    assert default.env.drive == "impedance" and default.env.model.physics_dt == 0.001
+    assert default.env.driver.joint_range("offset_range_deg") == (0.5, 0.5, 10.0)
+    assert torque.env.drive == "torque" and torque.env.model.physics_dt == 0.005
+    assert default.agent == torque.agent  # one learner on both drives
 
 
 def test_paper_config_has_the_papers_values():

@@ -1,6 +1,6 @@
 """Native MuJoCo = MJX on the layouts behind the published numbers, beyond tests/test_eval_rollout.py's
-default env: experiments/default.toml's env (goal preview 1 / 2 / 4 steps, no phase) driven by the
-committed default policy or the computed-torque baseline, and both legs actuated with the left
+default env: experiments/torque.toml's env (goal preview 1 / 2 / 4 steps, no phase) driven by the
+committed torque-drive policy or the computed-torque baseline, and both legs actuated with the left
 leg affected, driven by the PD baseline. Each case is one full-model MJX compile (`slow`); the
 episodes are Stage 1 patterns x scales 0.5, 1.2, every other one.
 """
@@ -27,23 +27,23 @@ from exojax.sim.native import NativeExoGaitEnv
 from eval_helpers import SMALL_SCALES
 
 REPO = Path(__file__).resolve().parents[1]
-DEFAULT_POLICY = REPO / "docs" / "results" / "default" / "policy"
+TORQUE_POLICY = REPO / "docs" / "results" / "torque" / "policy"
 SEED = 5
 # Max |angle difference| over an episode (deg), |per-episode MAE difference| (deg), any joint, and
 # |protocol MAE difference| per joint (deg), float32 MJX vs float64 native. Measured: 0.71 / 0.016 /
-# 0.003 (default.toml, policy), 0.08 / 0.001 / 0.0003 (both legs, left affected, PD), 9.1 / 0.29 /
+# 0.003 (torque.toml, policy), 0.08 / 0.001 / 0.0003 (both legs, left affected, PD), 9.1 / 0.29 /
 # 0.057 (computed torque: its mj_forward probes react to the engines' small differences in contact
 # timing, so single samples jump while the episode means stay close).
-TOL_DEG = {"default_toml_policy": (1.5, 0.1, 0.05), "both_left_pd": (1.0, 0.1, 0.05),
-           "default_computed_torque": (12.0, 0.4, 0.1)}
+TOL_DEG = {"torque_toml_policy": (1.5, 0.1, 0.05), "both_left_pd": (1.0, 0.1, 0.05),
+           "torque_computed_torque": (12.0, 0.4, 0.1)}
 
 
 def _cases() -> dict[str, tuple[EnvConfig, str]]:
-    default = load_experiment(REPO / "experiments" / "default.toml").env
+    torque = load_experiment(REPO / "experiments" / "torque.toml").env
     both_left = dataclasses.replace(EnvConfig(), actuated="both", affected_side="l",
                                     obs=ObsConfig(preview_steps=(1, 2, 4)))
-    return {"default_toml_policy": (default, "policy"), "both_left_pd": (both_left, "pd"),
-            "default_computed_torque": (default, "computed-torque")}
+    return {"torque_toml_policy": (torque, "policy"), "both_left_pd": (both_left, "pd"),
+            "torque_computed_torque": (torque, "computed-torque")}
 
 
 @pytest.fixture(scope="module")
@@ -66,13 +66,13 @@ def _mae(res) -> np.ndarray:
 
 
 @pytest.mark.slow  # a full-model MJX rollout compile per case
-@pytest.mark.parametrize("case", ["default_toml_policy", "both_left_pd", "default_computed_torque"])
+@pytest.mark.parametrize("case", ["torque_toml_policy", "both_left_pd", "torque_computed_torque"])
 def test_native_mujoco_matches_mjx_on_the_layout(sets, case):
     cfg, controller = _cases()[case]
     pats, baseline = sets
     model = build_model(cfg.model)
     prot = _protocol(cfg, pats, baseline)
-    policy_dir = DEFAULT_POLICY if controller == "policy" else None
+    policy_dir = TORQUE_POLICY if controller == "policy" else None
     env = ExoGaitEnv(cfg, model=model, desired=pats, baseline=baseline)
     native = NativeExoGaitEnv(cfg, model=model, desired=pats, baseline=baseline)
     assert native.observation_layout == env.observation_layout

@@ -107,7 +107,7 @@ class Config:
     # cross-entropy's scale does not grow with the return's, unlike the squared TD error. Targets
     # outside the support land on its end atoms, so the range must cover the returns the reward can
     # reach. Defaults are FastTD3's: 101 atoms on [-250, 250]. The exo's reward is <= 0 and q_mean
-    # falls to about -31 in a default run (docs/results/default), so a range like [-100, 0] spends
+    # falls to about -31 in a default run (docs/results/torque), so a range like [-100, 0] spends
     # the atoms better there. num_atoms, v_min and v_max shape the compiled program (not sweepable);
     # "mse" ignores them.
     critic_type: Literal["mse", "c51"] = "mse"
