@@ -174,6 +174,8 @@ DRIVE_ROWS = (
      ("driver/ddpg_expo08/members/*",)),
     ("impedance", "DDPG, `default.toml`: goal preview to 16 steps, ankle offsets +-10 deg (expo 0.99), "
      "300 k env steps, seeds 0-2", ("learner/preview16_ankle10/members/*",)),
+    ("impedance", "DDPG, the same with the hip's and knee's offsets +-5 deg as well (expo 0.98), seeds 0-2",
+     ("learner/preview16_allwide/members/*",)),
 )
 # What the policy commands on the driver (`env.driver.offset_range_deg`, `action_expo`; summary only).
 DRIVER_ACTION_ROWS = (
@@ -217,6 +219,8 @@ LEARNER_ROWS = (
     ("impedance", "+ goal preview to 16 steps, the ankle's offsets +-10 deg through expo 0.99 "
      "(`env.driver.offset_range_deg = [0.5, 0.5, 10]`, `action_expo = [0.8, 0.8, 0.99]`): `default.toml`",
      ("learner/preview16_ankle10/members/*",)),
+    ("impedance", "+ goal preview to 16 steps, every joint's offsets widened: +-5 / 5 / 10 deg through expo "
+     "0.98 / 0.98 / 0.99", ("learner/preview16_allwide/members/*",)),
 )
 # The driver's best option on the torque drive, in a run short enough for 15 minutes whole (summary only).
 TORQUE_ROWS = (

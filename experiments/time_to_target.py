@@ -65,8 +65,9 @@ def main(argv: list[str] | None = None) -> int:
     cand, ref = read_run(a.candidate), read_run(a.reference)
     target = ref["points"][-1][2]
     hit = next(((s, t, m) for s, t, m in cand["points"] if all(m[j] <= target[j] for j in JOINTS)), None)
-    rows = [{"run": str(a.reference), "role": "reference", "whole_run_s": ref["whole_s"], "env_steps": ref["points"][-1][0],
-             "at_s": ref["points"][-1][1], **{f"val_{j}_deg": target[j] for j in JOINTS}}]
+    end = ref["points"][-1]
+    rows = [{"run": str(a.reference), "role": "reference", "whole_run_s": ref["whole_s"], "env_steps": end[0],
+             "at_s": end[1], **{f"val_{j}_deg": target[j] for j in JOINTS}}]
     if hit is not None:
         rows.append({"run": str(a.candidate), "role": "candidate, first point at or below the target",
                      "whole_run_s": cand["whole_s"], "env_steps": hit[0], "at_s": hit[1],
