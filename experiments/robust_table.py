@@ -31,7 +31,7 @@ RESULTS = ROOT / "docs" / "results"
 OUT = RESULTS / "robust" / "comparison.md"
 POLICIES = ("nominal", "randomized")
 STAGE_FOLDERS = {
-    "nominal": ("default", "torque_seeds/members/*"),
+    "nominal": ("torque", "torque_seeds/members/*"),
     "randomized": ("randomized/members/*",),
 }
 STAGES = (("1", "Stage 1"), ("val", "validation"), ("2", "Stage 2"))
