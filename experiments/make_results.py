@@ -42,10 +42,10 @@ ENTRIES = (
 )
 # Single changes to the torque-drive recipe with the gait phase, one seed each.
 ABLATIONS = (
-    ("with-phase default, online actor exported (the run before `export_actor`)", "ablations/online_actor"),
+    ("with-phase torque recipe, online actor exported (the run before `export_actor`)", "ablations/online_actor"),
     ("+ augment: blend, p 0.5 (online actor)", "ablations/augment_blend"),
     ("+ augment: blend + offset +-10 deg, p 0.6 (online actor)", "ablations/augment_offset"),
-    ("with-phase default (target actor exported)", "with_phase"),
+    ("with-phase torque recipe (target actor exported)", "with_phase"),
     ("+ 128 individual training curves (`desired_trials`), half the episodes", "ablations/desired_trials"),
     ("continued to 2 M env steps (resumed from the 1 M run)", "ablations/steps_2m"),
     ("+ residual on the PD prior (`[env.residual]`, scale 0.5)", "ablations/residual_pd"),
@@ -412,7 +412,7 @@ def build() -> str:
             out += [intro, ""] + seeds + [""]
     ablations = ablation_table()
     if ablations:
-        out += ["Ablations of the with-phase default (mean MAE, deg; `docs/results/ablations/`):", "",
+        out += ["Ablations of the with-phase torque recipe (mean MAE, deg; `docs/results/ablations/`):", "",
                 *ablations, ""]
     info = run_info_lines()
     if info:
