@@ -221,6 +221,8 @@ LEARNER_ROWS = (
      ("learner/preview16_ankle10/members/*",)),
     ("impedance", "+ goal preview to 16 steps, every joint's offsets widened: +-5 / 5 / 10 deg through expo "
      "0.98 / 0.98 / 0.99", ("learner/preview16_allwide/members/*",)),
+    ("impedance", "+ goal preview to 16 steps, the knee's and ankle's offsets widened: +-0.5 / 5 / 10 deg through "
+     "expo 0.8 / 0.98 / 0.99", ("learner/preview16_knee5/members/*",)),
 )
 # The driver's best option on the torque drive, in a run short enough for 15 minutes whole (summary only).
 TORQUE_ROWS = (
