@@ -313,11 +313,9 @@ def action_scales(env_cfg: "EnvConfig") -> tuple[list[float], str]:
 def action_expos(env_cfg: "EnvConfig") -> list[float]:
     """The driver's action-curve exponent e per action, in the order of `action_scales` (0 = linear;
     all 0 on the torque drive)."""
-    n = 3 * len(env_cfg.actuated_sides)
     if env_cfg.drive == "torque":
-        return [0.0] * n
-    d = env_cfg.driver
-    return list(d.joint_range("action_expo")) * len(env_cfg.actuated_sides) * d.actions_per_joint
+        return [0.0] * (3 * len(env_cfg.actuated_sides))
+    return list(env_cfg.driver.expo_per_action(len(env_cfg.actuated_sides)))
 
 
 def tracked_joints(env_cfg: "EnvConfig") -> list[str]:

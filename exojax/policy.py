@@ -75,7 +75,7 @@ class Policy:
         self.action_scale = np.asarray(manifest["action"]["scale"], np.float64)
         self.action_names = list(manifest["action"]["names"])
         self.action_unit = manifest["action"].get("unit", "")
-        # The impedance driver's action curve (absent: linear; see exojax.sim.driver.expo).
+        # The impedance driver's action curve (absent: linear; see action_curve).
         self.action_expo = _expo(manifest.get("drive", {}).get("action_expo", 0.0), self.action_size)
         self.observation_layout = manifest.get("observation_layout")  # None in manifests without one
         self.prior = manifest.get("prior")  # None, or the manifest's PD prior (a residual policy)

@@ -34,8 +34,8 @@ def split_action(action: Any, config: EnvConfig, xp: Any) -> tuple[Any, Any]:
     """(setpoint offset rad, feedforward torque N m) per actuated joint from an action in [-1, 1]."""
     d = config.driver
     n = len(config.actuated_sides)
-    expo = d.joint_range("action_expo")
-    e = expo[0] if len(set(expo)) == 1 else np.tile(expo, n * d.actions_per_joint)
+    expo = d.expo_per_action(n)
+    e = expo[0] if len(set(expo)) == 1 else np.asarray(expo)  # one e keeps the linear map's shortcut
     a = action_curve(xp.clip(action, -1.0, 1.0), e)
     off_scale = np.tile(np.deg2rad(d.joint_range("offset_range_deg")), n)
     tau_scale = np.tile(d.joint_range("torque_range"), n)

@@ -240,6 +240,11 @@ class DriverConfig:
         """1 (offset or torque) or 2 (offset and torque)."""
         return 2 if self.action == "offset+torque" else 1
 
+    def expo_per_action(self, sides: int) -> tuple[float, ...]:
+        """`action_expo` per action: hip, knee, ankle tiled over `sides` actuated legs, for the offsets
+        and then the torques (the action vector's order)."""
+        return self.joint_range("action_expo") * sides * self.actions_per_joint
+
 
 # Scale ranges of `RandomizeConfig`: (field, lowest allowed low end, open at 0, largest high end).
 _SCALES = (
