@@ -22,7 +22,6 @@ Importing this module does not import jax (the agent and env are imported on use
 from __future__ import annotations
 
 import dataclasses
-import math
 import re
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal, Sequence
@@ -302,12 +301,8 @@ def action_scales(env_cfg: "EnvConfig") -> tuple[list[float], str]:
     if env_cfg.drive == "torque":
         return [float(env_cfg.torque_limit)] * n, "N m"
     d = env_cfg.driver
-    sides = len(env_cfg.actuated_sides)
-    per = {"offset": [math.radians(x) for x in d.joint_range("offset_range_deg")] * sides,
-           "torque": list(d.joint_range("torque_range")) * sides}
-    kinds = d.action.split("+")
     unit = {"offset": "rad", "torque": "N m", "offset+torque": "rad (offsets), N m (torques)"}[d.action]
-    return [x for k in kinds for x in per[k]], unit
+    return list(d.scale_per_action(len(env_cfg.actuated_sides))), unit
 
 
 def action_expos(env_cfg: "EnvConfig") -> list[float]:

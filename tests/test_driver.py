@@ -93,6 +93,12 @@ def test_split_action_maps_to_offsets_and_torques_by_hand():
     np.testing.assert_allclose(off, np.deg2rad(2.0) * bend)
     np.testing.assert_allclose(ff, 10.0 * bend)
     assert action_expos(mixed) == [0.0, 0.5, 0.9] * 4
+    # Per-joint ranges: the offsets (rad) of both legs, then their torques (N m), as the action vector.
+    ranged = DriverConfig(action="offset+torque", offset_range_deg=(1.0, 2.0, 3.0), torque_range=(10.0, 20.0, 30.0))
+    assert ranged.scale_per_action(2) == tuple(np.deg2rad([1.0, 2.0, 3.0] * 2)) + (10.0, 20.0, 30.0) * 2
+    off, ff = driver.split_action(np.ones(12), dataclasses.replace(mixed, driver=ranged), np)
+    np.testing.assert_allclose(off, np.deg2rad([1.0, 2.0, 3.0] * 2))
+    np.testing.assert_allclose(ff, [10.0, 20.0, 30.0] * 2)
     two = dataclasses.replace(per, actuated="both")
     off, _ = driver.split_action(a, two, np)
     np.testing.assert_allclose(off, np.deg2rad([0.5, -2.0, 0.0, 0.25, -1.0, 0.0]))

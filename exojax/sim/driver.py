@@ -37,14 +37,13 @@ def split_action(action: Any, config: EnvConfig, xp: Any) -> tuple[Any, Any]:
     expo = d.expo_per_action(n)
     e = expo[0] if len(set(expo)) == 1 else np.asarray(expo)  # one e keeps the linear map's shortcut
     a = action_curve(xp.clip(action, -1.0, 1.0), e)
-    off_scale = np.tile(np.deg2rad(d.joint_range("offset_range_deg")), n)
-    tau_scale = np.tile(d.joint_range("torque_range"), n)
+    scale = np.asarray(d.scale_per_action(n))
     if d.action == "offset":
-        return off_scale * a, xp.zeros_like(a)
+        return scale * a, xp.zeros_like(a)
     if d.action == "torque":
-        return xp.zeros_like(a), tau_scale * a
+        return xp.zeros_like(a), scale * a
     k = a.shape[-1] // 2
-    return off_scale * a[..., :k], tau_scale * a[..., k:]
+    return scale[:k] * a[..., :k], scale[k:] * a[..., k:]
 
 
 def joint_gains(config: EnvConfig) -> tuple[np.ndarray, np.ndarray]:

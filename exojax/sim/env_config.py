@@ -245,6 +245,13 @@ class DriverConfig:
         and then the torques (the action vector's order)."""
         return self.joint_range("action_expo") * sides * self.actions_per_joint
 
+    def scale_per_action(self, sides: int) -> tuple[float, ...]:
+        """Physical value of action +1 per action: the setpoint offsets (rad) and then the feedforward
+        torques (N m), each hip, knee, ankle tiled over `sides` actuated legs (the action vector's order)."""
+        per = {"offset": tuple(math.radians(x) for x in self.joint_range("offset_range_deg")),
+               "torque": self.joint_range("torque_range")}
+        return tuple(x for kind in self.action.split("+") for x in per[kind] * sides)
+
 
 # Scale ranges of `RandomizeConfig`: (field, lowest allowed low end, open at 0, largest high end).
 _SCALES = (
