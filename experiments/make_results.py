@@ -223,6 +223,11 @@ LEARNER_ROWS = (
      "0.98 / 0.98 / 0.99", ("learner/preview16_allwide/members/*",)),
     ("impedance", "+ goal preview to 16 steps, the knee's and ankle's offsets widened: +-0.5 / 5 / 10 deg through "
      "expo 0.8 / 0.98 / 0.99", ("learner/preview16_knee5/members/*",)),
+    ("impedance", "`default.toml` with the reward's ankle weight 2 x the hip's and knee's (`env.joint_weights = "
+     "[1, 1, 2]`)", ("learner/ankle10_w112/members/*",)),
+    ("impedance", "`default.toml` with 600 k env steps (`train.num_env_steps`)", ("learner/ankle10_600k/members/*",)),
+    ("impedance", "`default.toml` with the goal preview to 32 steps (`env.obs.preview_steps = [1, 2, 4, 8, 16, 32]`)",
+     ("learner/ankle10_preview32/members/*",)),
 )
 # The driver's best option on the torque drive, in a run short enough for 15 minutes whole (summary only).
 TORQUE_ROWS = (
