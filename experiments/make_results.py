@@ -228,6 +228,8 @@ LEARNER_ROWS = (
     ("impedance", "`default.toml` with 600 k env steps (`train.num_env_steps`)", ("learner/ankle10_600k/members/*",)),
     ("impedance", "`default.toml` with the goal preview to 32 steps (`env.obs.preview_steps = [1, 2, 4, 8, 16, 32]`)",
      ("learner/ankle10_preview32/members/*",)),
+    ("impedance", "`default.toml` with cosine schedules of learning rate and noise to 0.1 x (`agent.lr_schedule`, "
+     "`noise_schedule`)", ("learner/ankle10_sched/members/*",)),
 )
 # The driver's best option on the torque drive, in a run short enough for 15 minutes whole (summary only).
 TORQUE_ROWS = (
