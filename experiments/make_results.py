@@ -248,6 +248,8 @@ MPC_ROWS = (
     ("impedance", "sampling MPC around the driver, the ankle's offsets +-10 deg "
      "(`default.toml`'s range; expo 0.8 at every joint)",
      ("driver/mpc_floor/mpc_ankle10/mpc",)),
+    ("impedance", "the same planner scoring its plans with the ankle's reward weight 10 x the hip's and knee's "
+     "(`env.joint_weights = [0.1, 0.1, 1]`)", ("driver/mpc_floor/mpc_ankle10_w/mpc",)),
 )
 # Gradient fine-tuning (`exojax finetune`, docs/results/finetune/) of the preview-16 members (summary only).
 FINETUNE_ROWS = (
