@@ -63,9 +63,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", type=Path, required=True, help="CSV to write")
     a = p.parse_args(argv)
     cand, ref = read_run(a.candidate), read_run(a.reference)
-    target = ref["points"][-1][2]
+    end = ref["points"][-1]  # (env steps, seconds, MAE per joint) of the reference's last validation
+    target = end[2]
     hit = next(((s, t, m) for s, t, m in cand["points"] if all(m[j] <= target[j] for j in JOINTS)), None)
-    end = ref["points"][-1]
     rows = [{"run": str(a.reference), "role": "reference", "whole_run_s": ref["whole_s"], "env_steps": end[0],
              "at_s": end[1], **{f"val_{j}_deg": target[j] for j in JOINTS}}]
     if hit is not None:
